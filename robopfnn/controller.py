@@ -15,9 +15,13 @@ Input vector (``arm_input_layout``), all positions in the robot base frame [m]:
 - ``goal_offset``: goal minus end effector;
 - ``traj_past``: the end effector's last ``n_samples`` positions, every ``stride`` control
   steps (about 1 s), relative to the current end effector;
-- ``traj_future``: the desired future trajectory, ``n_samples`` points every ``stride`` steps
-  on the straight line towards the goal at ``nominal_speed``, stopping at the goal (the arm's
-  counterpart of the original's gamepad-blended future trajectory);
+- ``traj_future`` (or ``guide_future``): the desired future trajectory, ``n_samples`` points
+  every ``stride`` steps at ``nominal_speed``, stopping at the goal (the arm's counterpart of
+  the original's gamepad-blended future trajectory). With ``guide="straight"`` the points lie
+  on the straight path to the goal (:func:`future_trajectory`); with ``guide="field"`` they
+  come from a route around the obstacles that the caller passes in as a :data:`FutureFn`
+  (``sim.guide.GuideField.future``), and the group is named ``guide_future`` so a model file
+  says which one it was trained with;
 - ``obst_dist``, ``obst_dir``: per link, distance [m] and unit direction to the nearest obstacle.
 
 Output vector (``arm_output_layout``): ``dq_target`` (joint target minus measured angle [rad],
@@ -32,12 +36,13 @@ which again drives towards the goal).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 
-from robopfnn.errors import ModelMismatchError
+from robopfnn.errors import ConfigError, ModelMismatchError
 from robopfnn.layout import Layout
 
 TWO_PI = 2.0 * np.pi
@@ -51,11 +56,31 @@ class ArmFeatureConfig:
         n_samples: Past and future trajectory samples each.
         stride: Control steps between samples.
         nominal_speed: Speed of the desired future trajectory [m/s].
+        guide: Where the desired future trajectory comes from: ``"straight"`` (the straight
+            path to the goal) or ``"field"`` (an obstacle-aware route passed in by the caller).
     """
 
     n_samples: int = 6
     stride: int = 4
     nominal_speed: float = 0.15
+    guide: Literal["straight", "field"] = "straight"
+
+    @property
+    def future_group(self) -> str:
+        """Name of the future-trajectory input group for this guide."""
+        return "guide_future" if self.guide == "field" else "traj_future"
+
+
+FutureFn = Callable[[np.ndarray, np.ndarray, float, ArmFeatureConfig], np.ndarray]
+"""``(ee_pos (3,), goal_offset (3,), dt [s], cfg) -> (n_samples, 3)`` future points relative
+to the end effector, base frame [m] (:func:`future_trajectory` is the straight one)."""
+
+
+def feature_config_for(layout: Layout) -> ArmFeatureConfig:
+    """The trajectory sampling a model's input layout was built with (default sampling; the
+    guide from the future group's name)."""
+    guide: Literal["straight", "field"] = "field" if "guide_future" in layout.names else "straight"
+    return ArmFeatureConfig(guide=guide)
 
 
 @dataclass(frozen=True)
@@ -102,7 +127,7 @@ def arm_input_layout(n_joints: int, n_links: int, cfg: ArmFeatureConfig | None =
         ("ee_pos", 3),
         ("goal_offset", 3, 2.0),
         ("traj_past", 3 * cfg.n_samples),
-        ("traj_future", 3 * cfg.n_samples),
+        (cfg.future_group, 3 * cfg.n_samples),
         ("obst_dist", n_links, 2.0),
         ("obst_dir", 3 * n_links),
     )
@@ -162,6 +187,11 @@ class ArmInputBuilder:
         n_links: Number of links with obstacle features.
         control_period_s: Control period [s].
         cfg: Trajectory sampling.
+        future_fn: Desired future trajectory; required when ``cfg.guide == "field"``, default
+            :func:`future_trajectory` otherwise.
+
+    Raises:
+        ConfigError: a field guide without ``future_fn``.
     """
 
     def __init__(
@@ -170,8 +200,12 @@ class ArmInputBuilder:
         n_links: int,
         control_period_s: float,
         cfg: ArmFeatureConfig | None = None,
+        future_fn: FutureFn | None = None,
     ) -> None:
         self.cfg = cfg or ArmFeatureConfig()
+        if future_fn is None and self.cfg.guide == "field":
+            raise ConfigError("a 'field' guide needs its future_fn (sim.guide.GuideField.future)")
+        self.future_fn: FutureFn = future_fn or future_trajectory
         self.n_joints = n_joints
         self.n_links = n_links
         self.dt = control_period_s
@@ -209,7 +243,7 @@ class ArmInputBuilder:
         x[sl["ee_pos"]] = obs.ee_pos
         x[sl["goal_offset"]] = obs.goal_offset
         x[sl["traj_past"]] = (self._hist[idx] - obs.ee_pos).ravel()
-        x[sl["traj_future"]] = future_trajectory(obs.ee_pos, obs.goal_offset, self.dt, c).ravel()
+        x[sl[c.future_group]] = self.future_fn(obs.ee_pos, obs.goal_offset, self.dt, c).ravel()
         x[sl["obst_dist"]] = obs.obst_dist
         x[sl["obst_dir"]] = obs.obst_dir.ravel()
         return x
@@ -232,6 +266,7 @@ class ArmPFNNController:
         control_period_s: Control period [s] the network was trained at.
         feature_cfg: Trajectory sampling used in training.
         cfg: Run-time limits.
+        future_fn: Desired future trajectory (see :class:`ArmInputBuilder`).
     """
 
     def __init__(
@@ -244,8 +279,9 @@ class ArmPFNNController:
         control_period_s: float,
         feature_cfg: ArmFeatureConfig | None = None,
         cfg: ArmControllerConfig | None = None,
+        future_fn: FutureFn | None = None,
     ) -> None:
-        self.builder = ArmInputBuilder(n_joints, n_links, control_period_s, feature_cfg)
+        self.builder = ArmInputBuilder(n_joints, n_links, control_period_s, feature_cfg, future_fn)
         if input_layout.to_json() != self.builder.layout.to_json():
             raise ModelMismatchError(
                 f"model input layout {input_layout.names} (size {input_layout.size}) does not fit "

@@ -34,6 +34,7 @@ from robopfnn.controller import (
     TWO_PI,
     ArmFeatureConfig,
     ArmInputBuilder,
+    FutureFn,
     arm_output_layout,
 )
 from robopfnn.dataset import Dataset
@@ -75,7 +76,7 @@ class DatagenConfig:
     stop_tolerance_m: float = 0.006
     control_period_s: float = 0.04
     backend: str = "process"
-    features: ArmFeatureConfig = field(default_factory=ArmFeatureConfig)
+    features: ArmFeatureConfig = field(default_factory=lambda: ArmFeatureConfig(guide="field"))
     handover_model: str | None = None
     handover_steps: tuple[int, int] = (5, 150)
 
@@ -114,10 +115,12 @@ def episode_rows(
     control_period_s: float,
     n_links: int,
     features: ArmFeatureConfig,
+    future_fn: FutureFn | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """PFNN rows ``(X, Y, P)`` of one demonstration (the same builder the controller runs)."""
+    """PFNN rows ``(X, Y, P)`` of one demonstration (the same builder the controller runs;
+    ``future_fn`` as in :class:`robopfnn.controller.ArmInputBuilder`)."""
     n = len(observations[0].q)
-    builder = ArmInputBuilder(n, n_links, control_period_s, features)
+    builder = ArmInputBuilder(n, n_links, control_period_s, features, future_fn)
     T = len(observations)
     X = np.zeros((T, builder.layout.size), np.float32)
     Y = np.zeros((T, arm_output_layout(n).size), np.float32)
@@ -199,8 +202,14 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     if late:
         return EpisodeOutcome(seed, False, f"{late} obstacle contact steps", summary)
     n_links = len(res.observations[0].obst_dist)
+    guide = policy.expert.guide
     X, Y, P = episode_rows(
-        res.observations, res.targets, cfg.control_period_s, n_links, cfg.features
+        res.observations,
+        res.targets,
+        cfg.control_period_s,
+        n_links,
+        cfg.features,
+        guide.future if cfg.features.guide == "field" else None,
     )
     # drop the windows in which the expert was stuck before a fallback: there the input stays
     # put while the label changes, which no state-feedback policy can (or should) imitate

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import mink
 import mujoco
@@ -36,6 +37,12 @@ from sim.planner import JointPlanner
 log = logging.getLogger(__name__)
 
 SOLVER = "daqp"
+
+
+class GuideLike(Protocol):
+    """What the expert needs of a guide: a descent polyline in the base frame."""
+
+    def path(self, p: np.ndarray, length: float) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -62,7 +69,7 @@ class ExpertConfig:
     max_accel: float = 0.6
     approach_gain: float = 3.0
     joint_speed: float = 2.0
-    min_distance: float = 0.025
+    min_distance: float = 0.03
     detection_distance: float = 0.10
     posture_cost: float = 1e-3
     damping: float = 1e-3
@@ -83,6 +90,8 @@ class Expert:
         q_goal_witness: A collision-free configuration at the goal, for the last fallback.
         config: Tuning.
         rng: Randomness of the fallback planner (default: seed 0, so runs are reproducible).
+        guide: Desired end-effector route to the goal (:class:`sim.guide.GuideField`); the
+            carrot follows it in direct mode instead of the straight path.
     """
 
     def __init__(
@@ -93,8 +102,10 @@ class Expert:
         q_goal_witness: np.ndarray | None = None,
         config: ExpertConfig | None = None,
         rng: np.random.Generator | None = None,
+        guide: GuideLike | None = None,
     ) -> None:
         self.model = model
+        self.guide = guide
         self.cfg = config or ExpertConfig()
         self.dt = control_period_s
         self.goal = np.asarray(goal, dtype=float)
@@ -311,6 +322,13 @@ class Expert:
         target = self._target_point()
         base = self._meas.xpos[self._base]
         direction, dist = arc_direction(ee - base, target - base)
+        if self.guide is not None and self.mode == "direct":
+            rot = self._meas.xmat[self._base].reshape(3, 3)
+            route = self.guide.path(rot.T @ (ee - base), 0.0)  # its first leg
+            step = route[1] - route[0]
+            n = float(np.linalg.norm(step))
+            if n > 1e-9:
+                direction = rot @ (step / n)
         speed_cap = (
             self.cfg.max_speed
             if self.mode == "via"

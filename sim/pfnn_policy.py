@@ -6,7 +6,7 @@ from pathlib import Path
 
 import mujoco
 
-from robopfnn.controller import ArmControllerConfig, ArmPFNNController
+from robopfnn.controller import ArmControllerConfig, ArmPFNNController, FutureFn, feature_config_for
 from robopfnn.modelfile import load_model
 from robopfnn.models import default_model_path
 from robopfnn.runtime import PFNNRuntime
@@ -25,6 +25,9 @@ def load_arm_controller(
 ) -> ArmPFNNController:
     """The PFNN controller of ``model_path`` (default: the shipped model) for scene ``model``.
 
+    A model trained with the obstacle-aware guide (input group ``guide_future``) gets the
+    scene's :class:`sim.guide.GuideField` (goal from the scene's goal site).
+
     Raises:
         ModelMismatchError: the file is for another robot, joint order or feature layout.
     """
@@ -33,6 +36,12 @@ def load_arm_controller(
     pfnn = load_model(path, robot=robot, joint_names=joints)
     spec = arm_feature_spec(model, distmax)
     runtime = PFNNRuntime(pfnn, mode=mode)  # type: ignore[arg-type]
+    feature_cfg = feature_config_for(pfnn.input_layout)
+    future_fn: FutureFn | None = None
+    if feature_cfg.guide == "field":
+        from sim.guide import GuideField
+
+        future_fn = GuideField(model).future
     return ArmPFNNController(
         runtime,
         pfnn.input_layout,
@@ -40,5 +49,7 @@ def load_arm_controller(
         n_joints=len(joints),
         n_links=spec.n_links,
         control_period_s=pfnn.control_period_s,
+        feature_cfg=feature_cfg,
         cfg=config,
+        future_fn=future_fn,
     )

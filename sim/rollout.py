@@ -241,12 +241,19 @@ class PFNNPolicy:
 
 
 def expert_policy(
-    scene: Scene, model: mujoco.MjModel, config: RolloutConfig | None = None
+    scene: Scene, model: mujoco.MjModel, config: RolloutConfig | None = None, *, guided: bool = True
 ) -> ExpertPolicy:
-    """The expert for ``scene`` (``model`` compiled from it)."""
+    """The expert for ``scene`` (``model`` compiled from it).
+
+    ``guided``: the carrot follows the scene's :class:`sim.guide.GuideField` route (the
+    default; the straight path otherwise).
+    """
     from sim.expert import Expert
+    from sim.guide import GuideField
 
     cfg = config or RolloutConfig()
+    goal = np.asarray(scene.goal)
+    guide = GuideField(model, goal) if guided else None
     return ExpertPolicy(
-        Expert(model, np.asarray(scene.goal), cfg.control_period_s, np.asarray(scene.q_goal))
+        Expert(model, goal, cfg.control_period_s, np.asarray(scene.q_goal), guide=guide)
     )
