@@ -105,7 +105,9 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
         for k in range(4)
     ]
     targets = [o.q + 0.05 for o in obs]
-    X, Y, P = episode_rows(obs, targets, 0.04, 9, DatagenConfig().features)
+    from robopfnn.controller import ArmFeatureConfig
+
+    X, Y, P = episode_rows(obs, targets, 0.04, 9, ArmFeatureConfig())
     np.testing.assert_allclose(Y[:, :7], 0.05, atol=1e-6)
     np.testing.assert_allclose(Y[:, 7], 2 * np.pi / 4, rtol=1e-6)
     np.testing.assert_allclose(P, 2 * np.pi * np.arange(4) / 4, rtol=1e-6)
