@@ -37,7 +37,8 @@ def test_signed_distance_matches_the_obstacle_geometry() -> None:
     model = compile_scene(_scene(obstacles, (0.2, 0.2, 0.3)))
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    geoms = [g for g in range(model.ngeom) if model.geom_group[g] == 1 and model.geom_bodyid[g] == 0]
+    world = model.geom_bodyid == 0
+    geoms = [g for g in range(model.ngeom) if model.geom_group[g] == 1 and world[g]]
     assert len(geoms) == 3
     rng = np.random.default_rng(0)
     for g, ob in zip(geoms, obstacles, strict=True):
