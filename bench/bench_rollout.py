@@ -3,7 +3,10 @@
 Runs the shipped (or given) PFNN model on held-out scenes and times, per control step, the
 physics (``Env.step``: ``n_substeps`` MuJoCo steps), the features (``observe``: kinematics
 already done by the step, obstacle distances with ``mj_geomDistance``, goal offset) and the
-PFNN (input vector + network + targets). Reports simulated seconds per wall second.
+PFNN (input vector + network + targets), and within the PFNN figure the guide (the
+desired future trajectory of a model trained with the obstacle-aware ``sim.guide`` route;
+the field itself is built once per scene, counted in the scene setup). Reports simulated
+seconds per wall second.
 
     OMP_NUM_THREADS=1 python bench/bench_rollout.py [--model M] [--episodes 20]
 """
@@ -30,6 +33,7 @@ from sim.scenes import compile_scene, scene_from_seed
 
 def run(model_path: Path | None, episodes: int, seed: int, mode: str) -> dict[str, float]:
     t_phys = t_feat = t_pfnn = 0.0
+    t_guide = [0.0]
     steps = 0
     sim_time = 0.0
     wall0 = time.perf_counter()
@@ -39,6 +43,15 @@ def run(model_path: Path | None, episodes: int, seed: int, mode: str) -> dict[st
         env = Env(model, EnvConfig(control_period_s=0.04))
         spec = feats.arm_feature_spec(model, 0.25)
         ctrl = load_arm_controller(model, model_path, mode=mode)
+        inner = ctrl.builder.future_fn
+
+        def timed(*args: object, inner: object = inner) -> np.ndarray:
+            a = time.perf_counter()
+            out = inner(*args)  # type: ignore[operator]
+            t_guide[0] += time.perf_counter() - a
+            return np.asarray(out)
+
+        ctrl.builder.future_fn = timed
         env.reset(np.asarray(scene.q_start))
         ctrl.reset()
         goal = np.asarray(scene.goal)
@@ -73,6 +86,7 @@ def run(model_path: Path | None, episodes: int, seed: int, mode: str) -> dict[st
         "us_per_step_physics": round(1e6 * t_phys / steps, 1),
         "us_per_step_features": round(1e6 * t_feat / steps, 1),
         "us_per_step_pfnn": round(1e6 * t_pfnn / steps, 1),
+        "us_per_step_guide_within_pfnn": round(1e6 * t_guide[0] / steps, 1),
         "us_per_step_total": round(1e6 * loop / steps, 1),
     }
 

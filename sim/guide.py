@@ -200,6 +200,11 @@ class GuideField:
     def _to_base(self, p: np.ndarray) -> np.ndarray:
         return np.asarray((p - self.base_pos) @ self.base_rot)
 
+    def world_route(self, p_world: np.ndarray) -> np.ndarray:
+        """:meth:`path` from a world-frame point, in the world frame ``(K, 3)`` [m]."""
+        route = self.path(self._to_base(np.asarray(p_world, dtype=float)[None])[0])
+        return np.asarray(self.base_pos + route @ self.base_rot.T)
+
     def _cell_corners(self, p: np.ndarray) -> list[tuple[int, float]]:
         c = self.cfg.cell_m
         g = np.clip((p - self.origin) / c, 0, np.array(self.shape) - 1.000001)

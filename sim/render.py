@@ -7,7 +7,9 @@ visible, and writes the frames with imageio (ffmpeg).
 
 from __future__ import annotations
 
+import itertools
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -26,6 +28,8 @@ class VideoRecorder:
         fps: Frame rate of the video [1/s]; with ``every=1`` a frame per control step.
         every: Render every ``every``-th hook call.
         distance, azimuth, elevation, lookat: Free camera placement [m, deg, deg, m].
+        overlay: Points ``(K, 3)`` in the world frame [m] drawn each frame as a thin blue
+            polyline (the guide's route from the end effector, see ``robopfnn rollout``).
     """
 
     def __init__(
@@ -38,6 +42,7 @@ class VideoRecorder:
         azimuth: float = 135.0,
         elevation: float = -30.0,
         lookat: tuple[float, float, float] = (0.05, 0.0, 0.12),
+        overlay: Callable[[mujoco.MjData], np.ndarray] | None = None,
     ) -> None:
         self.size = (width, height)
         self.fps = fps
@@ -51,6 +56,7 @@ class VideoRecorder:
         for g in range(6):
             self.opt.geomgroup[g] = 1 if g in (0, 1, 2) else 0
             self.opt.sitegroup[g] = 1 if g == 0 else 0
+        self.overlay = overlay
         self.frames: list[np.ndarray] = []
         self._renderer: mujoco.Renderer | None = None
         self._calls = 0
@@ -70,7 +76,24 @@ class VideoRecorder:
                     f"cannot open an offscreen renderer ({exc}); set MUJOCO_GL=egl or osmesa"
                 ) from exc
         self._renderer.update_scene(data, camera=self.cam, scene_option=self.opt)
+        if self.overlay is not None:
+            self._draw_polyline(np.asarray(self.overlay(data), dtype=float))
         self.frames.append(self._renderer.render().copy())
+
+    def _draw_polyline(self, pts: np.ndarray) -> None:
+        """Add capsules joining ``pts`` ``(K, 3)`` to the scene about to be rendered."""
+        assert self._renderer is not None
+        scn = self._renderer.scene
+        rgba = np.array([0.15, 0.55, 1.0, 0.9], np.float32)
+        for a, b in itertools.pairwise(pts):
+            if scn.ngeom >= scn.maxgeom:
+                break
+            g = scn.geoms[scn.ngeom]
+            mujoco.mjv_initGeom(
+                g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba
+            )
+            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.003, a, b)
+            scn.ngeom += 1
 
     def save(self, path: str | Path) -> Path:
         """Write the frames as an H.264 mp4; returns the path."""

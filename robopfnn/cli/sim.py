@@ -125,7 +125,22 @@ def _rollout(args: argparse.Namespace) -> int:
         if args.expert
         else PFNNPolicy(load_arm_controller(model, args.model, robot=args.robot))
     )
-    rec = VideoRecorder() if args.video else None
+    rec = None
+    if args.video:
+        overlay = None
+        guided = args.expert or policy.controller.builder.cfg.guide == "field"
+        if guided:
+            # the route the controller is steered along, drawn from the end effector
+            from sim.guide import GuideField
+            from sim.robot import EE_SITE
+
+            guide = GuideField(model)
+            ee = model.site(EE_SITE).id
+
+            def overlay(data: Any) -> Any:
+                return guide.world_route(data.site_xpos[ee])
+
+        rec = VideoRecorder(overlay=overlay)
     res = run_episode(scene, policy, cfg, model=model, on_frame=rec)
     summary = res.summary()
     summary.update(
