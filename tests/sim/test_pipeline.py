@@ -85,6 +85,33 @@ def test_expert_rollout_writes_a_video(tmp_path: Path) -> None:
     assert json.loads(js.read_text())["video"] == str(vid)
 
 
+def test_video_overlay_draws_the_route_in_blue() -> None:
+    import mujoco
+
+    from sim.guide import GuideField
+    from sim.render import VideoRecorder
+    from sim.scenes import compile_scene
+
+    model = compile_scene(default_scene())
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    guide = GuideField(model)
+    ee = data.site_xpos[model.site("ee").id].copy()
+    plain, drawn = VideoRecorder(), VideoRecorder(overlay=lambda d: guide.world_route(ee))
+    try:
+        plain(model, data)
+        drawn(model, data)
+    except Exception as exc:  # no GL on this machine
+        pytest.skip(f"offscreen rendering unavailable: {exc}")
+    a, b = plain.frames[0].astype(int), drawn.frames[0].astype(int)
+    changed = np.any(a != b, axis=2)
+    assert changed.sum() > 200  # a visible line
+    rgb = b[changed].mean(axis=0)
+    assert rgb[2] > rgb[0] + 40  # and it is blue
+    plain.close()
+    drawn.close()
+
+
 @pytest.mark.parametrize(
     ("goal", "message"),
     [
