@@ -2,7 +2,7 @@
 
 Every control step the controller builds the PFNN input from the *measured* robot state and
 the environment features, runs the network at the current phase, and returns joint position
-targets; the phase is then updated (see "Phase of the arm" below). Because the input is
+targets; the phase then advances by the network's predicted increment. Because the input is
 rebuilt from measurement every step, prediction errors are corrected in closed loop.
 
 Input vector (``arm_input_layout``), all positions in the robot base frame [m]:
@@ -27,16 +27,14 @@ Input vector (``arm_input_layout``), all positions in the robot base frame [m]:
 Output vector (``arm_output_layout``): ``dq_target`` (joint target minus measured angle [rad],
 a small increment) and ``phase_delta`` (phase increment per control step [rad]).
 
-**Phase of the arm**: one reach is one cycle, and the phase is the reach's measured progress,
-``reach_phase = 2*pi * (1 - |goal offset| / |goal offset at the start|)``, clipped to
-``[0, 2*pi)``: 0 where the reach starts, rising to 2*pi at the goal. Demonstrations are
-labelled with it and the controller measures it every step (``phase_source="progress"``, the
-default), so the phase stays where the arm is even when the arm runs slower than the
-demonstrations did. The original rule, integrating the predicted increment and wrapping at
-2*pi (``phase_source="integrated"``), is kept as an option: with it, a reach slower than
-predicted wraps the phase mid-reach, and the network, now at the phase of a reach's start,
-swings the arm away (seen in evaluation; ``docs/training.md``). ``phase_delta`` is still
-predicted (the progress per step), as the integrated rule needs.
+**Phase of the arm**: one reach is one cycle. Demonstrations are labelled with a phase that
+rises linearly from 0 at the start of a reach to 2*pi when the goal is reached; at run time the
+phase starts at 0 and advances by the predicted increment, wrapping at 2*pi (the phase
+function is cyclic, so a reach that takes longer than predicted simply begins a new cycle,
+which again drives towards the goal). Measured alternatives did worse on the held-out scenes
+(``docs/training.md``): holding the phase at 2*pi instead of wrapping, and a phase measured
+as the reach's progress (the fraction of the start distance covered), retrained on such
+labels; a stalled reach keeps a measured phase where it is, while a wrapping one retries.
 """
 
 from __future__ import annotations
@@ -94,26 +92,11 @@ class ArmControllerConfig:
 
     Attributes:
         max_step_rad: Largest joint target increment over the measured angle [rad].
-        max_phase_step: Largest phase increment per step [rad] (integrated phase).
-        phase_source: ``"progress"`` (measured, :func:`reach_phase`) or ``"integrated"``
-            (the predicted increments summed, wrapping at 2*pi).
+        max_phase_step: Largest phase increment per step [rad].
     """
 
     max_step_rad: float = 0.25
     max_phase_step: float = 0.5
-    phase_source: Literal["progress", "integrated"] = "progress"
-
-
-def reach_phase(goal_offset: np.ndarray, start_distance: float) -> float:
-    """Phase [rad] of a reach that started ``start_distance`` [m] from its goal and now has
-    ``goal_offset`` ``(3,)`` [m] left: ``2*pi*(1 - |offset|/start)`` clipped to ``[0, 2*pi)``."""
-    if start_distance <= 1e-9:
-        return _PHASE_END
-    progress = 1.0 - float(np.linalg.norm(goal_offset)) / start_distance
-    return float(np.clip(TWO_PI * progress, 0.0, _PHASE_END))
-
-
-_PHASE_END = TWO_PI * (1.0 - 1e-6)
 
 
 @dataclass(frozen=True)
@@ -320,26 +303,19 @@ class ArmPFNNController:
         self._dq = osl["dq_target"]
         self._dp = osl["phase_delta"]
         self.phase = 0.0
-        self._start_distance: float | None = None
 
     def reset(self) -> None:
         """Start a new reach: phase 0, empty history."""
         self.builder.reset()
         self.phase = 0.0
-        self._start_distance = None
 
     def step(self, obs: ArmObservation) -> np.ndarray:
-        """Joint targets ``(n,)`` [rad] for this step; updates the phase."""
-        if self.cfg.phase_source == "progress":
-            if self._start_distance is None:
-                self._start_distance = float(np.linalg.norm(obs.goal_offset))
-            self.phase = reach_phase(obs.goal_offset, self._start_distance)
+        """Joint targets ``(n,)`` [rad] for this step; advances the phase."""
         x = self.builder.build(obs)
         y = self.network(x, self.phase)
         delta = np.clip(y[self._dq], -self.cfg.max_step_rad, self.cfg.max_step_rad)
-        if self.cfg.phase_source == "integrated":
-            dp = float(np.clip(y[self._dp][0], 0.0, self.cfg.max_phase_step))
-            self.phase = (self.phase + dp) % TWO_PI
+        dp = float(np.clip(y[self._dp][0], 0.0, self.cfg.max_phase_step))
+        self.phase = (self.phase + dp) % TWO_PI
         q_target = np.asarray(obs.q + delta, dtype=float)
         self.builder.set_last_target(q_target)
         return q_target

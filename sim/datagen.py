@@ -6,9 +6,8 @@ recorded label stays the expert's own target, so the data shows how to recover f
 slightly off course), and, if the expert reached the goal without touching an obstacle, turns
 the run into PFNN rows (minus the windows in which the expert was stuck before switching to a
 fallback): inputs from :class:`robopfnn.controller.ArmInputBuilder` over the
-*measured* observations, outputs ``[q_target - q_measured, phase_delta]``, phase = the
-reach's measured progress :func:`robopfnn.controller.reach_phase` (one reach = one cycle; in
-a handover episode the reach starts where the PFNN started, as at run time).
+*measured* observations, outputs ``[q_target - q_measured, phase_delta]``, phase rising
+linearly from 0 to 2*pi over the reach (one reach = one cycle).
 
 Episodes run in worker processes (``concurrent.futures``), or on a Ray cluster when
 ``backend="ray"`` and ``ray`` is installed. A failed or crashed episode is logged and recorded
@@ -32,11 +31,11 @@ import numpy as np
 from tqdm import tqdm
 
 from robopfnn.controller import (
+    TWO_PI,
     ArmFeatureConfig,
     ArmInputBuilder,
     FutureFn,
     arm_output_layout,
-    reach_phase,
 )
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError, RobopfnnError
@@ -125,15 +124,12 @@ def episode_rows(
     T = len(observations)
     X = np.zeros((T, builder.layout.size), np.float32)
     Y = np.zeros((T, arm_output_layout(n).size), np.float32)
-    start = float(np.linalg.norm(observations[0].goal_offset))
-    P = np.array([reach_phase(o.goal_offset, start) for o in observations], np.float32)
     for i, (obs, tgt) in enumerate(zip(observations, targets, strict=True)):
         X[i] = builder.build(obs)
         builder.set_last_target(tgt)
         Y[i, :n] = tgt - obs.q
-    # the progress each step makes (the last step: the one before it)
-    dP = np.diff(P, append=P[-1] + (P[-1] - P[-2] if T > 1 else 0.0))
-    Y[:, n] = dP
+        Y[i, n] = TWO_PI / T
+    P = (TWO_PI * np.arange(T) / T).astype(np.float32)
     return X, Y, P
 
 
@@ -219,6 +215,12 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     # put while the label changes, which no state-feedback policy can (or should) imitate
     stuck = {i - 1 + first for i in policy.expert.stuck_steps}
     keep = np.array([i not in stuck and i >= first for i in range(len(X))])
+    if first:
+        # the expert's part completes the PFNN's cycle: phase from where it was to 2 pi
+        T = len(X) - first
+        p0 = float(policy.phase_at_switch)
+        P[first:] = (p0 + (TWO_PI - p0) * np.arange(T) / T).astype(np.float32)
+        Y[first:, -1] = (TWO_PI - p0) / T
     summary["rows_dropped_stuck"] = int(sum(first <= i < len(X) for i in stuck))
     summary["handover_step"] = first
     summary["fallbacks"] = int(policy.expert.fallbacks)

@@ -16,7 +16,6 @@ from robopfnn.controller import (
     arm_input_layout,
     arm_output_layout,
     future_trajectory,
-    reach_phase,
 )
 from robopfnn.errors import ModelMismatchError
 
@@ -104,7 +103,7 @@ def test_controller_closes_the_loop_clips_and_advances_phase() -> None:
         n_joints=n,
         n_links=3,
         control_period_s=0.04,
-        cfg=ArmControllerConfig(max_step_rad=0.05, phase_source="integrated"),
+        cfg=ArmControllerConfig(max_step_rad=0.05),
     )
     ctrl.reset()
     q = np.array([0.3, -0.2])
@@ -120,32 +119,6 @@ def test_controller_closes_the_loop_clips_and_advances_phase() -> None:
         ctrl.step(_obs(q, np.zeros(3), np.ones(3)))
     assert 0.0 <= ctrl.phase < TWO_PI  # wraps: a new reach cycle
     assert ctrl.phase == pytest.approx((72 * 0.1) % TWO_PI)
-
-
-def test_progress_phase_is_measured_from_the_goal_offset() -> None:
-    n = 2
-    net = _Linear(None, n)
-    ctrl = ArmPFNNController(
-        net,
-        arm_input_layout(n, 3),
-        arm_output_layout(n),
-        n_joints=n,
-        n_links=3,
-        control_period_s=0.04,
-    )
-    assert ctrl.cfg.phase_source == "progress"
-    q = np.zeros(n)
-    ee = np.array([0.2, 0.0, 0.1])
-    for left in (0.4, 0.3, 0.1, 0.5, 0.0):  # 0.5: farther than at the start
-        ctrl.step(_obs(q, ee, ee + np.array([0.0, left, 0.0])))
-    expected = [0.0, TWO_PI * 0.25, TWO_PI * 0.75, 0.0]
-    assert net.phases[:4] == pytest.approx(expected)
-    assert TWO_PI * 0.999 < net.phases[4] < TWO_PI  # at the goal: the end, never a wrap
-    assert reach_phase(np.zeros(3), 0.0) == net.phases[4]
-    ctrl.reset()  # a new reach measures from its own start
-    ctrl.step(_obs(q, ee, ee + np.array([0.0, 0.1, 0.0])))
-    ctrl.step(_obs(q, ee, ee + np.array([0.0, 0.05, 0.0])))
-    assert net.phases[5:] == pytest.approx([0.0, np.pi])
 
 
 def test_controller_refuses_a_mismatched_model() -> None:

@@ -98,7 +98,7 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
             q=np.full(7, 0.1 * k),
             dq=np.zeros(7),
             ee_pos=np.array([0.2, 0.0, 0.1 + 0.01 * k]),
-            goal_offset=np.array([0.0, 0.0, 0.05 - 0.01 * k]),
+            goal_offset=np.array([0.0, 0.0, 0.05]),
             obst_dist=np.full(9, 0.2),
             obst_dir=np.zeros((9, 3)),
         )
@@ -109,9 +109,8 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
 
     X, Y, P = episode_rows(obs, targets, 0.04, 9, ArmFeatureConfig())
     np.testing.assert_allclose(Y[:, :7], 0.05, atol=1e-6)
-    # phase = measured progress: 1 cm of the 5 cm reach per step
-    np.testing.assert_allclose(P, 2 * np.pi * np.arange(4) / 5, rtol=1e-5)
-    np.testing.assert_allclose(Y[:, 7], 2 * np.pi / 5, rtol=1e-5)
+    np.testing.assert_allclose(Y[:, 7], 2 * np.pi / 4, rtol=1e-6)
+    np.testing.assert_allclose(P, 2 * np.pi * np.arange(4) / 4, rtol=1e-6)
     np.testing.assert_allclose(X[:, :7], np.stack([o.q for o in obs]), atol=1e-6)
     last = X[:, arm_input_layout(7, 9).slice("last_target")]
     np.testing.assert_allclose(last[0], 0.0)  # at rest: target == measured angle
