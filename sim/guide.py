@@ -45,7 +45,6 @@ class GuideConfig:
         penalty: Extra cost factor at the closed distance (quadratic in the intrusion).
         base_radius_m: Radius of the closed column around the arm's base axis [m].
         base_height_m: Height of that column above the base [m].
-        step_m: Descent step [m].
     """
 
     cell_m: float = 0.02
@@ -57,11 +56,10 @@ class GuideConfig:
     penalty: float = 20.0
     base_radius_m: float = 0.07
     base_height_m: float = 0.20
-    step_m: float = 0.01
 
     def __post_init__(self) -> None:
-        if self.cell_m <= 0 or self.step_m <= 0:
-            raise ConfigError("guide cell_m and step_m must be > 0")
+        if self.cell_m <= 0:
+            raise ConfigError(f"guide cell_m must be > 0, got {self.cell_m}")
         if self.margin_m < self.closed_m:
             raise ConfigError("guide margin_m must be >= closed_m")
 
