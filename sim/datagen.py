@@ -184,7 +184,9 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
             from sim.pfnn_policy import load_arm_controller
 
             first = int(rng.integers(cfg.handover_steps[0], cfg.handover_steps[1] + 1))
-            ctrl = load_arm_controller(model, Path(cfg.handover_model), robot=cfg.robot)
+            ctrl = load_arm_controller(
+                model, Path(cfg.handover_model), robot=cfg.robot, guide=policy.expert.guide
+            )
             policy = HandoverPolicy(ctrl, policy.expert, first)
         res = run_episode(
             scene, policy, rcfg, model=model, action_noise=cfg.action_noise, rng=rng, record=True

@@ -40,7 +40,7 @@ SOLVER = "daqp"
 
 
 class GuideLike(Protocol):
-    """What the expert needs of a guide: a descent polyline in the base frame."""
+    """What the expert needs of a guide: the route polyline from a base-frame point."""
 
     def path(self, p: np.ndarray, length: float) -> np.ndarray: ...
 

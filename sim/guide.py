@@ -186,11 +186,11 @@ class GuideField:
                 "guide: the goal is enclosed (inside an obstacle's closed zone or cut off); "
                 "no open cell reaches it"
             )
-        # closed and cut-off cells rise above everything open, so the descent leaves them
+        # closed and cut-off cells rise above everything open, so the interpolated value
+        # (:meth:`value`) keeps falling along any route out of them
         top = float(dist[finite].max())
         dist[~finite] = top + c.cell_m + np.maximum(c.margin_m - clear[~finite], 0.0)
         self.field = dist.reshape(self.shape)
-        self.reachable = finite.reshape(self.shape)
         self._open_flat = finite  # (N,) open and connected to the goal
         self._intrusion = intrusion  # (N,) 0 outside every margin, 1 at the closed distance
         self._pred = np.where(finite, pred, -1)

@@ -11,6 +11,7 @@ from robopfnn.modelfile import load_model
 from robopfnn.models import default_model_path
 from robopfnn.runtime import PFNNRuntime
 from sim.arm_features import arm_feature_spec
+from sim.guide import GuideField
 from sim.robot import actuated_joint_names
 
 
@@ -22,11 +23,13 @@ def load_arm_controller(
     mode: str = "cubic",
     distmax: float = 0.25,
     config: ArmControllerConfig | None = None,
+    guide: GuideField | None = None,
 ) -> ArmPFNNController:
     """The PFNN controller of ``model_path`` (default: the shipped model) for scene ``model``.
 
     A model trained with the obstacle-aware guide (input group ``guide_future``) gets the
-    scene's :class:`sim.guide.GuideField` (goal from the scene's goal site).
+    scene's :class:`sim.guide.GuideField` (goal from the scene's goal site): ``guide`` when
+    the caller already has it, else one built here.
 
     Raises:
         ModelMismatchError: the file is for another robot, joint order or feature layout.
@@ -39,9 +42,7 @@ def load_arm_controller(
     feature_cfg = feature_config_for(pfnn.input_layout)
     future_fn: FutureFn | None = None
     if feature_cfg.guide == "field":
-        from sim.guide import GuideField
-
-        future_fn = GuideField(model).future
+        future_fn = (guide if guide is not None else GuideField(model)).future
     return ArmPFNNController(
         runtime,
         pfnn.input_layout,

@@ -25,6 +25,7 @@ import numpy as np
 from robopfnn.controller import ArmObservation
 from sim import arm_features as feats
 from sim.env import Env, EnvConfig
+from sim.guide import GuideField
 from sim.scenes import Scene, SpecFactory, compile_scene
 
 
@@ -241,19 +242,19 @@ class PFNNPolicy:
 
 
 def expert_policy(
-    scene: Scene, model: mujoco.MjModel, config: RolloutConfig | None = None, *, guided: bool = True
+    scene: Scene,
+    model: mujoco.MjModel,
+    config: RolloutConfig | None = None,
+    *,
+    guide: GuideField | None = None,
 ) -> ExpertPolicy:
-    """The expert for ``scene`` (``model`` compiled from it).
-
-    ``guided``: the carrot follows the scene's :class:`sim.guide.GuideField` route (the
-    default; the straight path otherwise).
-    """
+    """The expert for ``scene`` (``model`` compiled from it); its carrot follows the scene's
+    :class:`sim.guide.GuideField` route (``guide`` when the caller has it, else built here)."""
     from sim.expert import Expert
-    from sim.guide import GuideField
 
     cfg = config or RolloutConfig()
     goal = np.asarray(scene.goal)
-    guide = GuideField(model, goal) if guided else None
+    guide = guide if guide is not None else GuideField(model, goal)
     return ExpertPolicy(
         Expert(model, goal, cfg.control_period_s, np.asarray(scene.q_goal), guide=guide)
     )

@@ -109,8 +109,10 @@ def _datagen(args: argparse.Namespace) -> int:
 def _rollout(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from sim.goals import parse_goal, scene_for_goal
+    from sim.guide import GuideField
     from sim.pfnn_policy import load_arm_controller
     from sim.render import VideoRecorder
+    from sim.robot import EE_SITE
     from sim.rollout import PFNNPolicy, RolloutConfig, expert_policy, run_episode
     from sim.scenes import compile_scene
 
@@ -122,21 +124,17 @@ def _rollout(args: argparse.Namespace) -> int:
     scene = scene_for_goal(args.robot, goal, obstacles=args.obstacles, seed=args.seed)
     model = compile_scene(scene)
     cfg = RolloutConfig(max_time_s=args.max_time)
+    guide = GuideField(model)  # one route field, shared by the controller and the video
     policy: Any = (
-        expert_policy(scene, model, cfg)
+        expert_policy(scene, model, cfg, guide=guide)
         if args.expert
-        else PFNNPolicy(load_arm_controller(model, args.model, robot=args.robot))
+        else PFNNPolicy(load_arm_controller(model, args.model, robot=args.robot, guide=guide))
     )
     rec = None
     if args.video:
         overlay = None
-        guided = args.expert or policy.controller.builder.cfg.guide == "field"
-        if guided:
+        if args.expert or policy.controller.builder.cfg.guide == "field":
             # the route the controller is steered along, drawn from the end effector
-            from sim.guide import GuideField
-            from sim.robot import EE_SITE
-
-            guide = GuideField(model)
             ee = model.site(EE_SITE).id
 
             def overlay(data: Any) -> Any:
