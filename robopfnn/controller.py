@@ -22,7 +22,10 @@ Input vector (``arm_input_layout``), all positions in the robot base frame [m]:
   come from a route around the obstacles that the caller passes in as a :data:`FutureFn`
   (``sim.guide.GuideField.future``), and the group is named ``guide_future`` so a model file
   says which one it was trained with;
-- ``obst_dist``, ``obst_dir``: per link, distance [m] and unit direction to the nearest obstacle.
+- ``obst_dist``, ``obst_dir``: per link, distance [m] and unit direction to the nearest obstacle;
+- ``obst_point`` (models built with ``link_points``): per link, the link's point nearest to
+  that obstacle. Distance and direction alone do not say *where* along a long link (upper arm,
+  forearm) the obstacle is, and so not which joints move that part of the link away from it.
 
 Output vector (``arm_output_layout``): ``dq_target`` (joint target minus measured angle [rad],
 a small increment) and ``phase_delta`` (phase increment per control step [rad]).
@@ -61,12 +64,14 @@ class ArmFeatureConfig:
         nominal_speed: Speed of the desired future trajectory [m/s].
         guide: Where the desired future trajectory comes from: ``"straight"`` (the straight
             path to the goal) or ``"field"`` (an obstacle-aware route passed in by the caller).
+        link_points: Whether the input has the per-link nearest points (``obst_point``).
     """
 
     n_samples: int = 6
     stride: int = 4
     nominal_speed: float = 0.15
     guide: Literal["straight", "field"] = "straight"
+    link_points: bool = False
 
     @property
     def future_group(self) -> str:
@@ -80,10 +85,10 @@ to the end effector, base frame [m] (:func:`future_trajectory` is the straight o
 
 
 def feature_config_for(layout: Layout) -> ArmFeatureConfig:
-    """The trajectory sampling a model's input layout was built with (default sampling; the
-    guide from the future group's name)."""
+    """The feature settings a model's input layout was built with (default sampling; the
+    guide from the future group's name, link points from the ``obst_point`` group)."""
     guide: Literal["straight", "field"] = "field" if "guide_future" in layout.names else "straight"
-    return ArmFeatureConfig(guide=guide)
+    return ArmFeatureConfig(guide=guide, link_points="obst_point" in layout.names)
 
 
 @dataclass(frozen=True)
@@ -110,6 +115,8 @@ class ArmObservation:
         goal_offset: ``(3,)`` goal minus end effector in the base frame [m].
         obst_dist: ``(L,)`` nearest-obstacle distance per link [m].
         obst_dir: ``(L, 3)`` unit direction to it per link, base frame.
+        obst_point: ``(L, 3)`` the link's point nearest to it, base frame [m] (needed by
+            models with ``link_points``; None where the caller does not measure it).
     """
 
     q: np.ndarray
@@ -118,12 +125,13 @@ class ArmObservation:
     goal_offset: np.ndarray
     obst_dist: np.ndarray
     obst_dir: np.ndarray
+    obst_point: np.ndarray | None = None
 
 
 def arm_input_layout(n_joints: int, n_links: int, cfg: ArmFeatureConfig | None = None) -> Layout:
     """Named groups of the arm PFNN input."""
     cfg = cfg or ArmFeatureConfig()
-    return Layout.of(
+    groups: list[tuple[str, int] | tuple[str, int, float]] = [
         ("q", n_joints),
         ("dq", n_joints),
         ("last_target", n_joints),
@@ -133,7 +141,10 @@ def arm_input_layout(n_joints: int, n_links: int, cfg: ArmFeatureConfig | None =
         (cfg.future_group, 3 * cfg.n_samples),
         ("obst_dist", n_links, 2.0),
         ("obst_dir", 3 * n_links),
-    )
+    ]
+    if cfg.link_points:
+        groups.append(("obst_point", 3 * n_links))
+    return Layout.of(*groups)
 
 
 def arm_output_layout(n_joints: int) -> Layout:
@@ -249,6 +260,13 @@ class ArmInputBuilder:
         x[sl[c.future_group]] = self.future_fn(obs.ee_pos, obs.goal_offset, self.dt, c).ravel()
         x[sl["obst_dist"]] = obs.obst_dist
         x[sl["obst_dir"]] = obs.obst_dir.ravel()
+        if c.link_points:
+            if obs.obst_point is None:
+                raise ConfigError(
+                    "this model takes the links' nearest points (obst_point); the observation "
+                    "has none"
+                )
+            x[sl["obst_point"]] = obs.obst_point.ravel()
         return x
 
 

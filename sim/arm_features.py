@@ -1,10 +1,11 @@
 """Environment features of the arm: pure functions of ``(model, data)`` at the control rate.
 
 For every moving link of the robot (a body with colliding geoms) the signed distance to the
-nearest obstacle geom and the unit direction from the link's nearest point towards it, both in
-the robot base frame, from :func:`mujoco.mj_geomDistance`; and the goal offset (goal minus end
-effector) in the base frame. Distances are capped at ``distmax``; beyond it the direction is 0,
-so "nothing near" is one well-defined input value.
+nearest obstacle geom, the unit direction from the link's nearest point towards it and that
+point itself (where on the link the obstacle is closest), all in the robot base frame, from
+:func:`mujoco.mj_geomDistance`; and the goal offset (goal minus end effector) in the base frame.
+Distances are capped at ``distmax``; beyond it the direction and the point are 0, so "nothing
+near" is one well-defined input value.
 
 A bounding-sphere test (``geom_rbound``) skips geom pairs that cannot be within ``distmax``,
 which keeps the cost per step proportional to the obstacles actually near the arm.
@@ -86,7 +87,17 @@ def base_frame(data: mujoco.MjData, spec: ArmFeatureSpec) -> tuple[np.ndarray, n
 def link_obstacle_features(
     model: mujoco.MjModel, data: mujoco.MjData, spec: ArmFeatureSpec
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per link, the distance and direction to the nearest obstacle.
+    """Per link, the distance and direction to the nearest obstacle (the first two results of
+    :func:`link_obstacle_geometry`)."""
+    dist, direc, _ = link_obstacle_geometry(model, data, spec)
+    return dist, direc
+
+
+def link_obstacle_geometry(
+    model: mujoco.MjModel, data: mujoco.MjData, spec: ArmFeatureSpec
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per link, the distance and direction to the nearest obstacle and the link's point
+    nearest to it.
 
     Needs ``data`` after kinematics (``mj_kinematics`` or ``mj_forward``).
 
@@ -94,13 +105,17 @@ def link_obstacle_features(
         dist: ``(L,)`` signed distance [m], capped at ``spec.distmax`` (negative = penetrating).
         direction: ``(L, 3)`` unit vectors in the base frame from the link towards the obstacle;
             zero where ``dist`` is at the cap.
+        point: ``(L, 3)`` the link's nearest point (on its surface) in the base frame [m],
+            so ``point + dist * direction`` is the obstacle's nearest point; zero where
+            ``dist`` is at the cap.
     """
     L = spec.n_links
     dist = np.full(L, spec.distmax)
     direc = np.zeros((L, 3))
+    point = np.zeros((L, 3))
     if not spec.obstacle_geoms:
-        return dist, direc
-    _, rot = base_frame(data, spec)
+        return dist, direc, point
+    pos, rot = base_frame(data, spec)
     fromto = np.zeros(6)
     obs = np.asarray(spec.obstacle_geoms)
     obs_c = data.geom_xpos[obs]
@@ -108,6 +123,7 @@ def link_obstacle_features(
     for i, geoms in enumerate(spec.link_geoms):
         best = spec.distmax
         best_vec = None
+        best_from = None
         for g in geoms:
             lower = np.linalg.norm(obs_c - data.geom_xpos[g], axis=1) - obs_r - model.geom_rbound[g]
             for k in np.flatnonzero(lower < best):
@@ -115,13 +131,16 @@ def link_obstacle_features(
                 if d < best:
                     best = d
                     best_vec = fromto[3:] - fromto[:3]
+                    best_from = fromto[:3].copy()
         dist[i] = best
+        if best_from is not None:
+            point[i] = rot.T @ (best_from - pos)
         if best_vec is not None:
             n = float(np.linalg.norm(best_vec))
             if n > 1e-9:
                 # fromto runs link -> obstacle; if penetrating, it points out of the obstacle
                 direc[i] = rot.T @ (best_vec / n) * (1.0 if best >= 0 else -1.0)
-    return dist, direc
+    return dist, direc, point
 
 
 def ee_position(data: mujoco.MjData, spec: ArmFeatureSpec) -> np.ndarray:

@@ -65,6 +65,10 @@ class DatagenConfig:
             model and hands over to the expert at a random step in ``handover_steps``; only
             the expert's part (a recovery from a state the PFNN itself reached) is recorded.
         handover_steps: Inclusive range of the handover step.
+        handover_clearance_m: If > 0, hand over earlier, at the first step (from the lower
+            end of ``handover_steps``) where a link comes closer than this to an obstacle:
+            the aggregated data then concentrates on the states where the PFNN is about to
+            touch, which is where it fails (0 = random step only).
     """
 
     robot: str = "arm"
@@ -79,6 +83,7 @@ class DatagenConfig:
     features: ArmFeatureConfig = field(default_factory=lambda: ArmFeatureConfig(guide="field"))
     handover_model: str | None = None
     handover_steps: tuple[int, int] = (5, 150)
+    handover_clearance_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.robot != "arm":
@@ -91,6 +96,10 @@ class DatagenConfig:
             raise ConfigError(
                 f"training seeds {self.seed}..{self.seed + self.episodes - 1} must lie in "
                 f"[0, {EVAL_SEED_BASE}) (seeds from {EVAL_SEED_BASE} are held out for evaluation)"
+            )
+        if not self.handover_clearance_m >= 0.0:
+            raise ConfigError(
+                f"handover_clearance_m must be >= 0, got {self.handover_clearance_m}"
             )
         if self.backend not in ("process", "ray"):
             raise ConfigError(f"backend must be 'process' or 'ray', got {self.backend!r}")
@@ -134,12 +143,25 @@ def episode_rows(
 
 
 class HandoverPolicy:
-    """PFNN first, then the expert from wherever the PFNN brought the arm (DAgger-style)."""
+    """PFNN first, then the expert from wherever the PFNN brought the arm (DAgger-style).
 
-    def __init__(self, controller: Any, expert: Any, switch_step: int) -> None:
+    The switch happens at ``switch_step``, or earlier, from ``min_step`` on, at the first
+    step where a link is closer than ``clearance_m`` to an obstacle (0 disables that).
+    """
+
+    def __init__(
+        self,
+        controller: Any,
+        expert: Any,
+        switch_step: int,
+        clearance_m: float = 0.0,
+        min_step: int = 0,
+    ) -> None:
         self.controller = controller
         self.expert = expert
         self.switch_step = switch_step
+        self.clearance_m = clearance_m
+        self.min_step = min_step
         self.step = 0
         self.phase_at_switch = 0.0
 
@@ -154,6 +176,12 @@ class HandoverPolicy:
         ee = np.asarray(obs.ee_pos, dtype=float)
         self._speed = float(np.linalg.norm(ee - self._prev_ee)) / self.expert.dt
         self._prev_ee = ee.copy()
+        if (
+            self.clearance_m > 0.0
+            and self.min_step <= self.step < self.switch_step
+            and float(np.min(obs.obst_dist)) < self.clearance_m
+        ):
+            self.switch_step = self.step
         if self.step == self.switch_step:
             self.phase_at_switch = float(self.controller.phase)
             # take over mid-motion: continue from the PFNN's command and speed, so the
@@ -187,10 +215,14 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
             ctrl = load_arm_controller(
                 model, Path(cfg.handover_model), robot=cfg.robot, guide=policy.expert.guide
             )
-            policy = HandoverPolicy(ctrl, policy.expert, first)
+            policy = HandoverPolicy(
+                ctrl, policy.expert, first, cfg.handover_clearance_m, cfg.handover_steps[0]
+            )
         res = run_episode(
             scene, policy, rcfg, model=model, action_noise=cfg.action_noise, rng=rng, record=True
         )
+        if isinstance(policy, HandoverPolicy):
+            first = policy.switch_step
     except RobopfnnError as exc:
         return EpisodeOutcome(seed, False, f"error: {exc}", {})
     if first >= len(res.observations):

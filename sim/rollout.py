@@ -109,7 +109,7 @@ def observe_data(
     dof_adr: np.ndarray,
 ) -> ArmObservation:
     """Observation from ``d`` after kinematics (a simulator's data or a kinematic copy)."""
-    dist, direc = feats.link_obstacle_features(m, d, spec)
+    dist, direc, point = feats.link_obstacle_geometry(m, d, spec)
     return ArmObservation(
         q=d.qpos[qpos_adr].copy(),
         dq=d.qvel[dof_adr].copy(),
@@ -117,6 +117,7 @@ def observe_data(
         goal_offset=feats.goal_offset(d, spec),
         obst_dist=dist,
         obst_dir=direc,
+        obst_point=point,
     )
 
 

@@ -41,6 +41,19 @@ def register(sub: Any) -> None:
         help="DAgger-style: start each episode under this PFNN and record the expert's "
         "recovery after a random handover step",
     )
+    p.add_argument(
+        "--handover-clearance",
+        type=float,
+        default=0.0,
+        help="with --handover-model: hand over earlier, as soon as a link comes closer than "
+        "this to an obstacle [m] (0 = random step only) [0]",
+    )
+    p.add_argument(
+        "--link-points",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="add each link's point nearest to its nearest obstacle to the PFNN input [off]",
+    )
     p.add_argument("--append", type=Path, help="dataset whose rows are prepended to the output")
     p.set_defaults(func=_datagen)
 
@@ -85,6 +98,7 @@ def register(sub: Any) -> None:
 
 
 def _datagen(args: argparse.Namespace) -> int:
+    from robopfnn.controller import ArmFeatureConfig
     from robopfnn.dataset import Dataset
     from sim.datagen import DatagenConfig, generate
 
@@ -96,6 +110,8 @@ def _datagen(args: argparse.Namespace) -> int:
         action_noise=args.action_noise,
         backend=args.backend,
         handover_model=None if args.handover_model is None else str(args.handover_model),
+        handover_clearance_m=args.handover_clearance,
+        features=ArmFeatureConfig(guide="field", link_points=args.link_points),
     )
     base = None if args.append is None else Dataset.load(args.append)
     ds, outcomes = generate(cfg, args.output, append=base)

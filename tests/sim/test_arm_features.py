@@ -11,6 +11,7 @@ from sim.arm_features import (
     ee_position,
     goal_offset,
     link_obstacle_features,
+    link_obstacle_geometry,
 )
 from sim.env import Env
 from sim.rollout import observe
@@ -71,12 +72,34 @@ def test_distance_and_direction_to_a_box_at_known_distance() -> None:
         assert dist[1] == pytest.approx(min(expected, 0.5), abs=1e-5)
 
 
+def test_nearest_point_on_the_link_in_the_base_frame() -> None:
+    # base at world z 0.3: the ball (centre x 0.1 + slide) is nearest the box face at its
+    # +x pole; the stick is nearest at the bottom of its segment, offset by its radius toward
+    # the box's top near edge
+    model = _scene()
+    spec = arm_feature_spec(model, distmax=0.5)
+    for slide in (0.0, 0.08):
+        data = _fwd(model, slide)
+        dist, direc, point = link_obstacle_geometry(model, data, spec)
+        np.testing.assert_allclose(point[0], [0.15 + slide, 0.0, 0.0], atol=1e-6)
+        edge = np.array([0.35, 0.0, 0.2])  # box top near edge, base frame
+        seg = np.array([0.1 + slide, 0.0, 0.5])
+        toward = (edge - seg) / np.linalg.norm(edge - seg)
+        np.testing.assert_allclose(point[1], seg + 0.01 * toward, atol=1e-5)
+        # point + dist * direction is the obstacle's nearest point
+        np.testing.assert_allclose(point[1] + dist[1] * direc[1], edge, atol=1e-5)
+        d2, r2 = link_obstacle_features(model, data, spec)
+        np.testing.assert_array_equal(d2, dist)
+        np.testing.assert_array_equal(r2, direc)
+
+
 def test_distance_is_capped_and_direction_zero_beyond_range() -> None:
     model = _scene(box_x=0.9)
     spec = arm_feature_spec(model, distmax=0.2)
-    dist, direc = link_obstacle_features(model, _fwd(model), spec)
+    dist, direc, point = link_obstacle_geometry(model, _fwd(model), spec)
     np.testing.assert_array_equal(dist, [0.2, 0.2])
     np.testing.assert_array_equal(direc, np.zeros((2, 3)))
+    np.testing.assert_array_equal(point, np.zeros((2, 3)))
 
 
 def test_penetration_is_negative_and_points_to_the_obstacle() -> None:
@@ -99,9 +122,10 @@ def test_features_are_in_the_base_frame(yaw: float) -> None:
     model = _scene(base_yaw_deg=yaw, box_x=5.0, extra=box)
     spec = arm_feature_spec(model, distmax=0.5)
     data = _fwd(model, 0.0)
-    dist, direc = link_obstacle_features(model, data, spec)
+    dist, direc, point = link_obstacle_geometry(model, data, spec)
     assert dist[0] == pytest.approx(0.2, abs=1e-6)
     np.testing.assert_allclose(direc[0], [1.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(point[0], [0.15, 0.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(ee_position(data, spec), [0.1, 0.0, 0.1], atol=1e-9)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     world_offset = np.array([0.3, 0.2, 0.5]) - (np.array([0, 0, 0.3]) + rot @ [0.1, 0.0, 0.1])
@@ -116,3 +140,5 @@ def test_observation_reads_measured_state() -> None:
     assert obs.q[0] == pytest.approx(0.05)
     assert obs.obst_dist[0] == pytest.approx(0.15, abs=1e-6)
     assert obs.obst_dir.shape == (2, 3)
+    assert obs.obst_point is not None
+    np.testing.assert_allclose(obs.obst_point[0], [0.2, 0.0, 0.0], atol=1e-6)

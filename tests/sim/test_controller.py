@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,9 +17,10 @@ from robopfnn.controller import (
     arc_direction,
     arm_input_layout,
     arm_output_layout,
+    feature_config_for,
     future_trajectory,
 )
-from robopfnn.errors import ModelMismatchError
+from robopfnn.errors import ConfigError, ModelMismatchError
 
 
 def _obs(q: np.ndarray, ee: np.ndarray, goal: np.ndarray, n_links: int = 3) -> ArmObservation:
@@ -37,6 +40,22 @@ def test_layout_sizes() -> None:
     assert lay.size == 7 + 7 + 7 + 3 + 3 + 18 + 18 + 9 + 27
     assert arm_output_layout(7).size == 8
     assert arm_output_layout(7).names == ("dq_target", "phase_delta")
+
+
+def test_link_points_add_a_group_that_the_builder_fills_and_the_layout_names() -> None:
+    cfg = ArmFeatureConfig(guide="straight", link_points=True)
+    lay = arm_input_layout(2, 3, cfg)
+    assert lay.names[-1] == "obst_point" and lay.size == arm_input_layout(2, 3).size + 9
+    assert feature_config_for(lay) == cfg
+    assert feature_config_for(arm_input_layout(2, 3)).link_points is False
+    b = ArmInputBuilder(2, 3, 0.04, cfg)
+    obs = _obs(np.zeros(2), np.array([0.1, 0.0, 0.0]), np.array([0.3, 0.0, 0.3]))
+    with pytest.raises(ConfigError, match="obst_point"):
+        b.build(obs)
+    pts = np.arange(9.0).reshape(3, 3)
+    with_pts = dataclasses.replace(obs, obst_point=pts)
+    x = b.build(with_pts)
+    np.testing.assert_array_equal(x[lay.slices()["obst_point"]], pts.ravel())
 
 
 def test_arc_direction_straight_at_same_azimuth_and_around_the_base_otherwise() -> None:

@@ -69,9 +69,10 @@ class _Counter:
 
 
 class _Obs:
-    def __init__(self, q: np.ndarray) -> None:
+    def __init__(self, q: np.ndarray, clearance: float = 0.2) -> None:
         self.q = q
         self.ee_pos = np.array([0.002 * q[0] / 0.1, 0.0, 0.0])  # 2 mm per step
+        self.obst_dist = np.array([0.3, clearance])
 
 
 def test_handover_switches_once_and_restarts_the_expert_from_measurement() -> None:
@@ -88,6 +89,24 @@ def test_handover_switches_once_and_restarts_the_expert_from_measurement() -> No
     np.testing.assert_allclose(q_target, [1.0, 1.0])
     assert speed == pytest.approx(0.002 / 0.04)
     assert pol.phase_at_switch == 1.5
+
+
+def test_handover_comes_early_when_a_link_gets_close_but_not_before_min_step() -> None:
+    # clearance drops below 2.5 cm at steps 1 (before min_step) and 4; the switch is at 4
+    clear = [0.2, 0.01, 0.2, 0.2, 0.02, 0.2, 0.2, 0.2]
+    pfnn, expert = _Counter(1.0), _Counter(2.0)
+    pol = HandoverPolicy(pfnn, expert, switch_step=6, clearance_m=0.025, min_step=2)
+    pol.reset(_Obs(np.zeros(2)))
+    outs = [pol.act(_Obs(np.full(2, 0.1 * k), c))[0] for k, c in enumerate(clear)]
+    assert outs == [1.0] * 4 + [2.0] * 4
+    assert pol.switch_step == 4 and len(expert.reset_at) == 1
+    # without the clearance rule the random step stands
+    pol = HandoverPolicy(_Counter(1.0), _Counter(2.0), switch_step=6)
+    pol.reset(_Obs(np.zeros(2)))
+    outs = [pol.act(_Obs(np.full(2, 0.1 * k), c))[0] for k, c in enumerate(clear)]
+    assert outs == [1.0] * 6 + [2.0] * 2
+    with pytest.raises(ConfigError, match="handover_clearance_m"):
+        DatagenConfig(handover_clearance_m=-0.01)
 
 
 def test_episode_rows_label_targets_relative_to_measurement() -> None:
