@@ -1,4 +1,4 @@
-"""``robopfnn train``, ``robopfnn export`` and ``robopfnn inspect``: the PFNN commands.
+"""``robopfnn train``, ``ensemble``, ``export`` and ``inspect``: the PFNN commands.
 
 ``train`` exposes every :class:`robopfnn.training.TrainConfig` field as a flag and runs under
 ``torchrun`` unchanged (rank 0 writes the outputs).
@@ -18,7 +18,7 @@ from robopfnn.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``train``, ``export`` and ``inspect`` subcommands."""
+    """Add the ``train``, ``ensemble``, ``export`` and ``inspect`` subcommands."""
     from robopfnn.train_config import config_fields
 
     p = sub.add_parser(
@@ -42,6 +42,17 @@ def register(sub: argparse._SubParsersAction) -> None:
             help=f"{help_text} [{default}]",
         )
     p.set_defaults(func=_train)
+
+    p = sub.add_parser(
+        "ensemble",
+        help="average several trained PFNNs into one model file",
+        description="Write one PFNN whose output is the mean of the given models' outputs "
+        "(same robot, joints and layouts): their layers stacked, block-diagonal in the middle "
+        "(robopfnn.ensemble). It runs on the same runtime; width and cost add up.",
+    )
+    p.add_argument("models", type=Path, nargs="+", help="model files (.npz), two or more")
+    p.add_argument("-o", "--output", type=Path, required=True, help="model file to write (.npz)")
+    p.set_defaults(func=_ensemble)
 
     p = sub.add_parser(
         "export",
@@ -96,6 +107,21 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ensemble(args: argparse.Namespace) -> int:
+    from robopfnn.ensemble import average_models
+    from robopfnn.modelfile import load_model, save_model
+
+    model = average_models([load_model(p) for p in args.models])
+    save_model(model, args.output)
+    widths = "+".join(str(e["hidden"]) for e in model.train_config["ensemble"])
+    size_mb = args.output.stat().st_size / 1e6
+    print(
+        f"wrote {args.output}: mean of {len(args.models)} models, {model.nx}-{model.hidden}"
+        f"({widths})-{model.hidden}-{model.ny}, {size_mb:.1f} MB"
+    )
+    return 0
+
+
 def _export(args: argparse.Namespace) -> int:
     from robopfnn.modelfile import load_model
     from robopfnn.pfnn_bin import export_pfnn_bin
@@ -127,7 +153,13 @@ def _inspect(args: argparse.Namespace) -> int:
     lines += layout_lines("input", model.input_layout, "  ")
     lines += layout_lines("output", model.output_layout, "  ")
     tc: dict[str, Any] = model.train_config
-    if tc:
+    if "ensemble" in tc:
+        members = tc["ensemble"]
+        lines.append(
+            f"  ensemble  mean of {len(members)} PFNNs, hidden widths "
+            + ", ".join(str(m.get("hidden")) for m in members)
+        )
+    elif tc:
         cfg = tc.get("config", {})
         lines.append(
             f"  training  {tc.get('epochs_run')} epochs on {tc.get('n_train')} rows "
