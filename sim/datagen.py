@@ -75,7 +75,7 @@ class DatagenConfig:
     episodes: int = 100
     seed: int = 0
     workers: int = 1
-    action_noise: float = 0.02
+    action_noise: float = 0.03
     start_noise_rad: float = 0.1
     stop_tolerance_m: float = 0.006
     control_period_s: float = 0.04

@@ -32,7 +32,7 @@ def register(sub: Any) -> None:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes")
     p.add_argument("--seed", type=int, default=0, help="first episode seed [0]")
     p.add_argument(
-        "--action-noise", type=float, default=0.02, help="executed-target noise [rad] [0.02]"
+        "--action-noise", type=float, default=0.03, help="executed-target noise [rad] [0.03]"
     )
     p.add_argument("--backend", choices=("process", "ray"), default="process")
     p.add_argument(
