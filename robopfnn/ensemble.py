@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from robopfnn.errors import ConfigError, ModelMismatchError
-from robopfnn.modelfile import PFNNModel
+from robopfnn.modelfile import PFNNModel, check_compatible
 
 
 def _check_members(models: Sequence[PFNNModel]) -> None:
@@ -32,15 +32,19 @@ def _check_members(models: Sequence[PFNNModel]) -> None:
         raise ConfigError(f"an ensemble needs at least 2 models, got {len(models)}")
     first = models[0]
     for i, m in enumerate(models[1:], start=2):
-        for what, a, b in (
-            ("robot", m.robot, first.robot),
-            ("joint_names", m.joint_names, first.joint_names),
-            ("input_layout", m.input_layout.to_json(), first.input_layout.to_json()),
-            ("output_layout", m.output_layout.to_json(), first.output_layout.to_json()),
-            ("control_period_s", m.control_period_s, first.control_period_s),
-        ):
-            if a != b:
-                raise ModelMismatchError(f"ensemble member {i} differs from member 1 in {what}")
+        check_compatible(
+            m,
+            robot=first.robot,
+            joint_names=first.joint_names,
+            input_layout=first.input_layout,
+            output_layout=first.output_layout,
+            source=f"ensemble member {i} (against member 1)",
+        )
+        if m.control_period_s != first.control_period_s:
+            raise ModelMismatchError(
+                f"ensemble member {i}: control period {m.control_period_s} s differs from "
+                f"member 1's {first.control_period_s} s"
+            )
 
 
 def average_models(models: Sequence[PFNNModel]) -> PFNNModel:
@@ -56,7 +60,7 @@ def average_models(models: Sequence[PFNNModel]) -> PFNNModel:
     xm1, xs1 = ref.Xmean.astype(np.float64), ref.Xstd.astype(np.float64)
     ym1, ys1 = ref.Ymean.astype(np.float64), ref.Ystd.astype(np.float64)
     w0, b0, w2 = [], [], []
-    b2 = np.zeros_like(models[0].biases[2], dtype=np.float64)
+    b2 = np.zeros_like(ref.biases[2], dtype=np.float64)
     for m in models:
         W0, B0 = m.weights[0].astype(np.float64), m.biases[0].astype(np.float64)
         xs, xm = m.Xstd.astype(np.float64), m.Xmean.astype(np.float64)

@@ -47,7 +47,7 @@ def test_members_must_match() -> None:
     with pytest.raises(ModelMismatchError, match="robot"):
         average_models([a, other])
     renamed = dataclasses.replace(random_model(seed=1), input_layout=Layout.of(("z", 9)))
-    with pytest.raises(ModelMismatchError, match="input_layout"):
+    with pytest.raises(ModelMismatchError, match="input layout"):
         average_models([a, renamed])
 
 
