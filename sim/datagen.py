@@ -283,6 +283,9 @@ def _process_backend(seeds: list[int], cfg: DatagenConfig) -> Iterator[EpisodeOu
 
 
 def _ray_backend(seeds: list[int], cfg: DatagenConfig) -> Iterator[EpisodeOutcome]:
+    """Episodes as Ray tasks: on the cluster at ``RAY_ADDRESS`` when set, else on a local Ray
+    instance with ``cfg.workers`` CPUs. A task whose worker dies (or that Ray cannot run) is
+    a failed outcome for its seed, as with the process backend."""
     try:
         import ray
     except ImportError as exc:
@@ -290,12 +293,21 @@ def _ray_backend(seeds: list[int], cfg: DatagenConfig) -> Iterator[EpisodeOutcom
             "backend 'ray' needs the ray package (pip install robopfnn[ray])"
         ) from exc
     if not ray.is_initialized():
-        ray.init(address=os.environ.get("RAY_ADDRESS"), ignore_reinit_error=True)
-    remote = ray.remote(_safe_episode)
-    pending = [remote.remote(s, cfg) for s in seeds]
+        address = os.environ.get("RAY_ADDRESS")
+        if address:
+            ray.init(address=address, ignore_reinit_error=True)
+        else:
+            ray.init(num_cpus=cfg.workers, include_dashboard=False, ignore_reinit_error=True)
+    # one attempt per episode: a crash is recorded, not retried into a different result
+    remote = ray.remote(num_cpus=1, max_retries=0)(_safe_episode)
+    refs = {remote.remote(s, cfg): s for s in seeds}
+    pending = list(refs)
     while pending:
         done, pending = ray.wait(pending, num_returns=1)
-        yield ray.get(done[0])
+        try:
+            yield ray.get(done[0])
+        except Exception as exc:  # the worker died or the task could not run
+            yield EpisodeOutcome(refs[done[0]], False, f"worker died: {type(exc).__name__}", {})
 
 
 def merge(a: Dataset, b: Dataset) -> Dataset:
