@@ -31,6 +31,7 @@ from robopfnn.controller import arc_direction
 from robopfnn.errors import ConfigError
 from sim import robot as robotlib
 from sim.arm_features import arm_feature_spec, link_obstacle_features
+from sim.clearance import ClearanceTask
 from sim.env import GeomClasses
 from sim.planner import JointPlanner
 
@@ -63,6 +64,10 @@ class ExpertConfig:
         stuck_progress_m: Progress below which the expert counts as stuck [m].
         via_clearance_m: Height of via points above the highest obstacle [m].
         max_via_height: Highest via point [m].
+        clearance_distance: Link-obstacle distance below which the soft clearance task
+            (:class:`sim.clearance.ClearanceTask`) pushes a link away [m].
+        clearance_cost: Weight of that task per link (0: off, the hard limit alone).
+        clearance_gain: Fraction of the clearance shortfall it makes up per step.
     """
 
     max_speed: float = 0.15
@@ -78,6 +83,9 @@ class ExpertConfig:
     stuck_progress_m: float = 0.01
     via_clearance_m: float = 0.06
     max_via_height: float = 0.35
+    clearance_distance: float = 0.06
+    clearance_cost: float = 0.0
+    clearance_gain: float = 0.3
 
 
 class Expert:
@@ -116,6 +124,14 @@ class Expert:
         )
         self.posture = mink.PostureTask(model, cost=self.cfg.posture_cost)
         self.witness_task = mink.PostureTask(model, cost=1.0)
+        self.clearance: ClearanceTask | None = None
+        if self.cfg.clearance_cost > 0:
+            self.clearance = ClearanceTask(
+                model,
+                self.cfg.clearance_distance,
+                self.cfg.clearance_cost,
+                self.cfg.clearance_gain,
+            )
         classes = GeomClasses(model)
         robot_geoms = [int(g) for g in classes.robot]
         pairs: list[tuple[list[int], list[int]]] = []
@@ -339,6 +355,8 @@ class Expert:
         carrot = ee_ref + direction * step_len
         self.ee_task.set_target(mink.SE3.from_translation(carrot))
         tasks: list[mink.Task] = [self.ee_task, self.posture]
+        if self.clearance is not None:
+            tasks.append(self.clearance)
         if self.mode == "witness":
             tasks = [self.witness_task]
         try:
