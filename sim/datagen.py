@@ -39,6 +39,7 @@ from robopfnn.controller import (
 )
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError, RobopfnnError
+from sim.expert import ExpertConfig
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +66,8 @@ class DatagenConfig:
             model and hands over to the expert at a random step in ``handover_steps``; only
             the expert's part (a recovery from a state the PFNN itself reached) is recorded.
         handover_steps: Inclusive range of the handover step.
+        expert: The expert's tuning (default: :class:`sim.expert.ExpertConfig`, with its soft
+            clearance task).
         handover_clearance_m: If > 0, hand over earlier, at the first step (from the lower
             end of ``handover_steps``) where a link comes closer than this to an obstacle:
             the aggregated data then concentrates on the states where the PFNN is about to
@@ -84,6 +87,7 @@ class DatagenConfig:
     handover_model: str | None = None
     handover_steps: tuple[int, int] = (5, 150)
     handover_clearance_m: float = 0.0
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
 
     def __post_init__(self) -> None:
         if self.robot != "arm":
@@ -205,7 +209,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         rcfg = RolloutConfig(
             control_period_s=cfg.control_period_s, stop_tolerance_m=cfg.stop_tolerance_m
         )
-        policy: Any = expert_policy(scene, model, rcfg)
+        policy: Any = expert_policy(scene, model, rcfg, expert=cfg.expert)
         rng = np.random.default_rng([seed, 1])
         first = 0
         if cfg.handover_model is not None:

@@ -2,12 +2,15 @@
 
 Each control step the expert solves one mink QP on a kinematic copy of the scene: a
 position-only :class:`mink.FrameTask` on the ``ee`` site, a light :class:`mink.PostureTask`
-toward the home pose (resolves the arm's redundancy smoothly), and the limits
-:class:`mink.ConfigurationLimit` (joint ranges), :class:`mink.VelocityLimit` (joint speeds) and
-:class:`mink.CollisionAvoidanceLimit` (robot links vs obstacles and floor). The end-effector
-target is a carrot that moves toward the goal at a speed ramped up with bounded acceleration
-and slowed near the goal, so the commanded motion is smooth. The solution is integrated into a
-reference configuration, kept on a leash to the measured one, and sent as joint targets.
+toward the home pose (resolves the arm's redundancy smoothly), a soft
+:class:`sim.clearance.ClearanceTask` that pushes links away from obstacles nearer than 6 cm
+(so the expert does not ride the hard limit, which a learned copy would then touch), and the
+limits :class:`mink.ConfigurationLimit` (joint ranges), :class:`mink.VelocityLimit` (joint
+speeds) and :class:`mink.CollisionAvoidanceLimit` (robot links vs obstacles and floor). The
+end-effector target is a carrot that moves toward the goal at a speed ramped up with bounded
+acceleration and slowed near the goal, so the commanded motion is smooth. The solution is
+integrated into a reference configuration, kept on a leash to the measured one, and sent as
+joint targets.
 
 Fallback when stuck (no progress for ``stuck_window_s``): first a collision-free joint-space
 path to the scene's goal witness configuration from the RRT-Connect planner
@@ -66,7 +69,10 @@ class ExpertConfig:
         max_via_height: Highest via point [m].
         clearance_distance: Link-obstacle distance below which the soft clearance task
             (:class:`sim.clearance.ClearanceTask`) pushes a link away [m].
-        clearance_cost: Weight of that task per link (0: off, the hard limit alone).
+        clearance_cost: Weight of that task per link (0: off, the hard limit alone). With it
+            the expert spends 12 % of its steps within 3.5 cm of an obstacle instead of 31 %
+            (100 held-out scenes, same success and fallbacks), and the PFNNs trained on its
+            demonstrations succeed more often (``docs/training.md``).
         clearance_gain: Fraction of the clearance shortfall it makes up per step.
     """
 
@@ -84,7 +90,7 @@ class ExpertConfig:
     via_clearance_m: float = 0.06
     max_via_height: float = 0.35
     clearance_distance: float = 0.06
-    clearance_cost: float = 0.0
+    clearance_cost: float = 0.5
     clearance_gain: float = 0.3
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import mujoco
 import numpy as np
@@ -26,6 +26,9 @@ from robopfnn.controller import ArmObservation
 from sim import arm_features as feats
 from sim.env import Env, EnvConfig
 from sim.guide import GuideField
+
+if TYPE_CHECKING:
+    from sim.expert import ExpertConfig
 from sim.scenes import Scene, SpecFactory, compile_scene
 
 
@@ -248,14 +251,18 @@ def expert_policy(
     config: RolloutConfig | None = None,
     *,
     guide: GuideField | None = None,
+    expert: ExpertConfig | None = None,
 ) -> ExpertPolicy:
     """The expert for ``scene`` (``model`` compiled from it); its carrot follows the scene's
-    :class:`sim.guide.GuideField` route (``guide`` when the caller has it, else built here)."""
+    :class:`sim.guide.GuideField` route (``guide`` when the caller has it, else built here);
+    ``expert``: its tuning (default :class:`sim.expert.ExpertConfig`)."""
     from sim.expert import Expert
 
     cfg = config or RolloutConfig()
     goal = np.asarray(scene.goal)
     guide = guide if guide is not None else GuideField(model, goal)
     return ExpertPolicy(
-        Expert(model, goal, cfg.control_period_s, np.asarray(scene.q_goal), guide=guide)
+        Expert(
+            model, goal, cfg.control_period_s, np.asarray(scene.q_goal), expert, guide=guide
+        )
     )

@@ -54,6 +54,12 @@ def register(sub: Any) -> None:
         default=False,
         help="add each link's point nearest to its nearest obstacle to the PFNN input [off]",
     )
+    p.add_argument(
+        "--expert-clearance",
+        type=float,
+        help="weight of the expert's soft clearance task, which keeps links off the hard 3 cm "
+        "limit (0 = hard limit only) [sim.expert.ExpertConfig's default]",
+    )
     p.add_argument("--append", type=Path, help="dataset whose rows are prepended to the output")
     p.set_defaults(func=_datagen)
 
@@ -101,6 +107,7 @@ def _datagen(args: argparse.Namespace) -> int:
     from robopfnn.controller import ArmFeatureConfig
     from robopfnn.dataset import Dataset
     from sim.datagen import DatagenConfig, generate
+    from sim.expert import ExpertConfig
 
     cfg = DatagenConfig(
         robot=args.robot,
@@ -112,6 +119,9 @@ def _datagen(args: argparse.Namespace) -> int:
         handover_model=None if args.handover_model is None else str(args.handover_model),
         handover_clearance_m=args.handover_clearance,
         features=ArmFeatureConfig(guide="field", link_points=args.link_points),
+        expert=ExpertConfig()
+        if args.expert_clearance is None
+        else ExpertConfig(clearance_cost=args.expert_clearance),
     )
     base = None if args.append is None else Dataset.load(args.append)
     ds, outcomes = generate(cfg, args.output, append=base)

@@ -135,3 +135,19 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
     np.testing.assert_allclose(last[0], 0.0)  # at rest: target == measured angle
     # row k sees target k-1 (q_{k-1} + 0.05) relative to q_k (q_{k-1} + 0.1)
     np.testing.assert_allclose(last[1:], -0.05, atol=1e-6)
+
+
+def test_the_experts_tuning_reaches_the_episodes() -> None:
+    from sim.datagen import run_datagen_episode
+    from sim.expert import ExpertConfig
+
+    # seed 3's scene has obstacles near the route: with and without the soft clearance task
+    # the expert moves differently, and the default is the task switched on
+    assert DatagenConfig().expert.clearance_cost > 0
+    on = run_datagen_episode(3, DatagenConfig(episodes=1, seed=3))
+    off = run_datagen_episode(
+        3, DatagenConfig(episodes=1, seed=3, expert=ExpertConfig(clearance_cost=0))
+    )
+    assert on.ok and off.ok and on.Y is not None and off.Y is not None
+    n = min(len(on.Y), len(off.Y))
+    assert not np.allclose(on.Y[:n], off.Y[:n])
