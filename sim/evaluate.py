@@ -5,7 +5,9 @@ Scenes come from :func:`sim.scenes.scene_from_seed` with seeds ``seed .. seed + 
 3-6 obstacles. Both controllers get an episode of at most ``max_time_s`` with tolerance
 ``tolerance_m``; success = reached without obstacle contact. Writes ``report.json`` (objects
 ``pfnn`` and ``expert``, each with ``success_rate``, aggregate figures and ``episodes``, the
-per-episode results), ``report.md`` and ``report.png``.
+per-episode results; the expert's also count its fallbacks), ``by_expert_fallback`` (the
+PFNN's successes on the scenes where the expert fell back and on the others) and
+``pfnn_failed_seeds``, plus ``report.md`` and ``report.png``.
 """
 
 from __future__ import annotations
@@ -88,6 +90,23 @@ def aggregate(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def fallback_breakdown(
+    pfnn: list[dict[str, Any]], expert: list[dict[str, Any]]
+) -> dict[str, int]:
+    """PFNN successes split by whether the expert needed a fallback (planner, via points) on
+    the scene: where it did, its path is one that a state-feedback copy can hardly follow, so
+    the two parts say where the PFNN's remaining failures come from."""
+    hard = {e["seed"] for e in expert if e.get("fallbacks", 0) > 0}
+    with_fb = [e for e in pfnn if e["seed"] in hard]
+    without = [e for e in pfnn if e["seed"] not in hard]
+    return {
+        "scenes_with_fallback": len(with_fb),
+        "pfnn_success_with_fallback": sum(e["success"] for e in with_fb),
+        "scenes_without_fallback": len(without),
+        "pfnn_success_without_fallback": sum(e["success"] for e in without),
+    }
+
+
 def evaluate(
     cfg: EvalConfig, out_dir: str | Path, model_path: Path | None = None
 ) -> dict[str, Any]:
@@ -112,7 +131,10 @@ def evaluate(
                         load_arm_controller(model, model_path, robot=cfg.robot, mode=cfg.mode)
                     )
                 res: EpisodeResult = run_episode(scene, pol, rcfg, model=model)
-                rows.append(res.summary())
+                row = res.summary()
+                if name == "expert":
+                    row["fallbacks"] = int(pol.expert.fallbacks)
+                rows.append(row)
             except RobopfnnError as exc:
                 log.warning("%s failed on seed %d: %s", name, seed, exc)
                 rows.append(_failed(seed, cfg.max_time_s, str(exc)))
@@ -124,6 +146,8 @@ def evaluate(
     }
     e_rate = report["expert"]["success_rate"]
     report["pfnn_vs_expert"] = report["pfnn"]["success_rate"] / e_rate if e_rate else None
+    report["by_expert_fallback"] = fallback_breakdown(pf, ex)
+    report["pfnn_failed_seeds"] = [e["seed"] for e in pf if not e["success"]]
     (out / "report.json").write_text(json.dumps(report, indent=1))
     (out / "report.md").write_text(markdown(report))
     plot(report, out / "report.png")
@@ -180,6 +204,19 @@ def markdown(report: dict[str, Any]) -> str:
         f"PFNN success relative to the expert: {_fmt(report['pfnn_vs_expert'], 100, ' %')}",
         "",
     ]
+    fb = report.get("by_expert_fallback")
+    if fb:
+        lines += [
+            f"The expert needed its fallback (planner or via points) on "
+            f"{fb['scenes_with_fallback']} scenes; the PFNN solved "
+            f"{fb['pfnn_success_with_fallback']} of those and "
+            f"{fb['pfnn_success_without_fallback']} of the other "
+            f"{fb['scenes_without_fallback']}.",
+            "",
+        ]
+    failed = report.get("pfnn_failed_seeds")
+    if failed:
+        lines += [f"PFNN failed on seeds: {', '.join(str(s) for s in failed)}.", ""]
     return "\n".join(lines)
 
 
