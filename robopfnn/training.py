@@ -284,7 +284,12 @@ def train(
     out_dir = Path(out_dir)
     ctx = _setup(config)
     try:
-        return _train(dataset, config, out_dir, resume, ctx, robot, joint_names, period_s)
+        model = _train(dataset, config, out_dir, resume, ctx, robot, joint_names, period_s)
+        if ctx.created_group:
+            # rank 0 still writes files after the last epoch: no rank may tear down its gloo
+            # connections while another is still attached (seen as an abort of rank 1 in CI)
+            dist.barrier()
+        return model
     finally:
         if ctx.created_group:
             dist.destroy_process_group()
