@@ -65,6 +65,9 @@ class ArmFeatureConfig:
         guide: Where the desired future trajectory comes from: ``"straight"`` (the straight
             path to the goal) or ``"field"`` (an obstacle-aware route passed in by the caller).
         link_points: Whether the input has the per-link nearest points (``obst_point``).
+        goal_posture: Whether the input has the gap to a collision-free goal posture
+            (``goal_posture``: that posture minus the measured joint angles), set per reach
+            with :meth:`ArmInputBuilder.set_goal_posture`.
     """
 
     n_samples: int = 6
@@ -72,6 +75,7 @@ class ArmFeatureConfig:
     nominal_speed: float = 0.15
     guide: Literal["straight", "field"] = "straight"
     link_points: bool = False
+    goal_posture: bool = False
 
     @property
     def future_group(self) -> str:
@@ -88,7 +92,11 @@ def feature_config_for(layout: Layout) -> ArmFeatureConfig:
     """The feature settings a model's input layout was built with (default sampling; the
     guide from the future group's name, link points from the ``obst_point`` group)."""
     guide: Literal["straight", "field"] = "field" if "guide_future" in layout.names else "straight"
-    return ArmFeatureConfig(guide=guide, link_points="obst_point" in layout.names)
+    return ArmFeatureConfig(
+        guide=guide,
+        link_points="obst_point" in layout.names,
+        goal_posture="goal_posture" in layout.names,
+    )
 
 
 @dataclass(frozen=True)
@@ -144,6 +152,8 @@ def arm_input_layout(n_joints: int, n_links: int, cfg: ArmFeatureConfig | None =
     ]
     if cfg.link_points:
         groups.append(("obst_point", 3 * n_links))
+    if cfg.goal_posture:
+        groups.append(("goal_posture", n_joints))
     return Layout.of(*groups)
 
 
@@ -228,6 +238,7 @@ class ArmInputBuilder:
         self._hist = np.zeros((self._hist_len, 3))
         self._count = 0
         self._last: np.ndarray | None = None
+        self._goal_q: np.ndarray | None = None
         self._x = np.zeros(self.layout.size)
         self._sl = self.layout.slices()
 
@@ -235,6 +246,15 @@ class ArmInputBuilder:
         """Forget the history (start of an episode: the arm is taken to be at rest)."""
         self._count = 0
         self._last = None
+
+    def set_goal_posture(self, q_goal: np.ndarray) -> None:
+        """The collision-free joint angles ``(n,)`` at the goal for this reach [rad]."""
+        q_goal = np.asarray(q_goal, dtype=float)
+        if q_goal.shape != (self.n_joints,):
+            raise ConfigError(
+                f"goal posture must have {self.n_joints} joint angles, got shape {q_goal.shape}"
+            )
+        self._goal_q = q_goal.copy()
 
     def set_last_target(self, q_target: np.ndarray) -> None:
         """Record the joint targets commanded after this step (the next input holds them)."""
@@ -267,6 +287,12 @@ class ArmInputBuilder:
                     "has none"
                 )
             x[sl["obst_point"]] = obs.obst_point.ravel()
+        if c.goal_posture:
+            if self._goal_q is None:
+                raise ConfigError(
+                    "this model takes a goal posture (goal_posture); call set_goal_posture first"
+                )
+            x[sl["goal_posture"]] = self._goal_q - obs.q
         return x
 
 

@@ -83,7 +83,9 @@ class DatagenConfig:
     stop_tolerance_m: float = 0.006
     control_period_s: float = 0.04
     backend: str = "process"
-    features: ArmFeatureConfig = field(default_factory=lambda: ArmFeatureConfig(guide="field"))
+    features: ArmFeatureConfig = field(
+        default_factory=lambda: ArmFeatureConfig(guide="field", goal_posture=True)
+    )
     handover_model: str | None = None
     handover_steps: tuple[int, int] = (5, 150)
     handover_clearance_m: float = 0.0
@@ -102,9 +104,7 @@ class DatagenConfig:
                 f"[0, {EVAL_SEED_BASE}) (seeds from {EVAL_SEED_BASE} are held out for evaluation)"
             )
         if not self.handover_clearance_m >= 0.0:
-            raise ConfigError(
-                f"handover_clearance_m must be >= 0, got {self.handover_clearance_m}"
-            )
+            raise ConfigError(f"handover_clearance_m must be >= 0, got {self.handover_clearance_m}")
         if self.backend not in ("process", "ray"):
             raise ConfigError(f"backend must be 'process' or 'ray', got {self.backend!r}")
 
@@ -129,11 +129,15 @@ def episode_rows(
     n_links: int,
     features: ArmFeatureConfig,
     future_fn: FutureFn | None = None,
+    goal_posture: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PFNN rows ``(X, Y, P)`` of one demonstration (the same builder the controller runs;
-    ``future_fn`` as in :class:`robopfnn.controller.ArmInputBuilder`)."""
+    ``future_fn`` as in :class:`robopfnn.controller.ArmInputBuilder`; ``goal_posture`` the
+    scene's goal witness, for features with ``goal_posture``)."""
     n = len(observations[0].q)
     builder = ArmInputBuilder(n, n_links, control_period_s, features, future_fn)
+    if goal_posture is not None:
+        builder.set_goal_posture(goal_posture)
     T = len(observations)
     X = np.zeros((T, builder.layout.size), np.float32)
     Y = np.zeros((T, arm_output_layout(n).size), np.float32)
@@ -217,7 +221,11 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
 
             first = int(rng.integers(cfg.handover_steps[0], cfg.handover_steps[1] + 1))
             ctrl = load_arm_controller(
-                model, Path(cfg.handover_model), robot=cfg.robot, guide=policy.expert.guide
+                model,
+                Path(cfg.handover_model),
+                robot=cfg.robot,
+                guide=policy.expert.guide,
+                goal_posture=np.asarray(scene.q_goal),
             )
             policy = HandoverPolicy(
                 ctrl, policy.expert, first, cfg.handover_clearance_m, cfg.handover_steps[0]
@@ -248,6 +256,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         n_links,
         cfg.features,
         guide.future if cfg.features.guide == "field" else None,
+        np.asarray(scene.q_goal) if cfg.features.goal_posture else None,
     )
     # drop the windows in which the expert was stuck before a fallback: there the input stays
     # put while the label changes, which no state-feedback policy can (or should) imitate

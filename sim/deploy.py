@@ -79,4 +79,7 @@ def make_target_source(
     """PFNN target source for ``robot`` reaching ``goal`` among ``obstacles`` seeded obstacles."""
     scene = scene_for_goal(robot, goal, obstacles=obstacles, seed=seed)
     model = compile_scene(scene)
-    return PFNNTargetSource(model, load_arm_controller(model, model_path, robot=robot))
+    return PFNNTargetSource(
+        model,
+        load_arm_controller(model, model_path, robot=robot, goal_posture=np.asarray(scene.q_goal)),
+    )

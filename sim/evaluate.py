@@ -90,9 +90,7 @@ def aggregate(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def fallback_breakdown(
-    pfnn: list[dict[str, Any]], expert: list[dict[str, Any]]
-) -> dict[str, int]:
+def fallback_breakdown(pfnn: list[dict[str, Any]], expert: list[dict[str, Any]]) -> dict[str, int]:
     """PFNN successes split by whether the expert needed a fallback (planner, via points) on
     the scene: where it did, its path is one that a state-feedback copy can hardly follow, so
     the two parts say where the PFNN's remaining failures come from."""
@@ -128,7 +126,13 @@ def evaluate(
                     pol: Any = expert_policy(scene, model, rcfg)
                 else:
                     pol = PFNNPolicy(
-                        load_arm_controller(model, model_path, robot=cfg.robot, mode=cfg.mode)
+                        load_arm_controller(
+                            model,
+                            model_path,
+                            robot=cfg.robot,
+                            mode=cfg.mode,
+                            goal_posture=np.asarray(scene.q_goal),
+                        )
                     )
                 res: EpisodeResult = run_episode(scene, pol, rcfg, model=model)
                 row = res.summary()

@@ -12,11 +12,13 @@ acceleration and slowed near the goal, so the commanded motion is smooth. The so
 integrated into a reference configuration, kept on a leash to the measured one, and sent as
 joint targets.
 
-Fallback when stuck (no progress for ``stuck_window_s``): first a collision-free joint-space
-path to the scene's goal witness configuration from the RRT-Connect planner
+Fallback when stuck (no progress for ``stuck_window_s``): first a joint-space posture task
+toward the scene's goal witness configuration (still under the collision limits; a PFNN that
+is given the witness as its ``goal_posture`` input can imitate it); if that stalls, a
+collision-free joint-space path to the witness from the RRT-Connect planner
 (:mod:`sim.planner`), followed at a ramped joint speed; if there is none, via points above the
-obstacles (up, over, down to the goal); if that stalls too, a joint-space posture task toward
-the witness (still under collision limits). Direct reaching resumes after each.
+obstacles (up, over, down to the goal). Direct reaching resumes after each.
+(``ExpertConfig.witness_first=False``: planner, via points, then the witness posture.)
 An exact-distance filter rejects any IK step that would go deeper inside the safety margin.
 """
 
@@ -74,6 +76,10 @@ class ExpertConfig:
             (100 held-out scenes, same success and fallbacks), and the PFNNs trained on its
             demonstrations succeed more often (``docs/training.md``).
         clearance_gain: Fraction of the clearance shortfall it makes up per step.
+        witness_first: Fallback order. True: the first time direct reaching stalls, a
+            joint-space posture task toward the witness (a motion that a policy given the
+            witness can imitate), then the planner, then via points; False: planner, via
+            points, witness.
     """
 
     max_speed: float = 0.15
@@ -92,6 +98,7 @@ class ExpertConfig:
     clearance_distance: float = 0.06
     clearance_cost: float = 0.5
     clearance_gain: float = 0.3
+    witness_first: bool = True
 
 
 class Expert:
@@ -185,6 +192,7 @@ class Expert:
         self.steps = 0
         self.stuck_steps: list[int] = []
         self.path: list[np.ndarray] = []
+        self._witness_tried = False
         self._fspec = arm_feature_spec(model, self.cfg.detection_distance)
         self.planner = JointPlanner(model)
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -218,6 +226,7 @@ class Expert:
         self.steps = 0
         self.stuck_steps = []
         self.path = []
+        self._witness_tried = False
 
     def _ee(self) -> np.ndarray:
         return self.conf.get_transform_frame_to_world(robotlib.EE_SITE, "site").translation()
@@ -249,6 +258,15 @@ class Expert:
         self.path = [np.asarray(p) for p in path[1:]]
         self.mode = "path"
         return True
+
+    def _start_witness(self) -> None:
+        """Switch to the joint-space posture task toward the goal witness."""
+        assert self.q_goal_witness is not None
+        self._witness_tried = True
+        self.mode = "witness"
+        target = self.q_home.copy()
+        target[self.qpos_adr] = self.q_goal_witness
+        self.witness_task.set_target(target)
 
     def _follow_path(self) -> None:
         """Move the reference along the planned path at a ramped joint speed."""
@@ -307,17 +325,23 @@ class Expert:
         self.stuck_steps.extend(range(max(0, self.steps - window), self.steps + 1))
         self._progress = []
         self.speed = 0.0
-        if self.mode == "direct" and self._start_plan():
+        first_witness = self.cfg.witness_first and not self._witness_tried
+        if self.mode == "direct" and first_witness and self.q_goal_witness is not None:
+            log.debug("expert stuck at %.3f m: witness posture first", err)
+            self._start_witness()
+        elif self.mode == "witness" and self.cfg.witness_first and self._start_plan():
+            log.debug("expert stuck in the witness posture: planned a joint path")
+        elif self.mode == "witness" and self.cfg.witness_first:
+            log.debug("expert stuck in the witness posture: via points")
+            self._start_via(ee)
+        elif self.mode == "direct" and self._start_plan():
             log.debug("expert stuck at %.3f m: planned a joint path", err)
         elif self.mode == "direct":
             log.debug("expert stuck at %.3f m: via points", err)
             self._start_via(ee)
-        elif self.mode == "via" and self.q_goal_witness is not None:
+        elif self.mode == "via" and self.q_goal_witness is not None and not self._witness_tried:
             log.debug("expert stuck at %.3f m: witness posture", err)
-            self.mode = "witness"
-            target = self.q_home.copy()
-            target[self.qpos_adr] = self.q_goal_witness
-            self.witness_task.set_target(target)
+            self._start_witness()
         else:
             self.mode = "direct"
 

@@ -5,14 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from robopfnn.controller import ArmControllerConfig, ArmPFNNController, FutureFn, feature_config_for
+from robopfnn.errors import ConfigError
 from robopfnn.modelfile import load_model
 from robopfnn.models import default_model_path
 from robopfnn.runtime import PFNNRuntime
 from sim.arm_features import arm_feature_spec
 from sim.guide import GuideField
-from sim.robot import actuated_joint_names
+from sim.robot import GOAL_SITE, actuated_joint_names, reset_home
 
 
 def load_arm_controller(
@@ -24,12 +26,16 @@ def load_arm_controller(
     distmax: float = 0.25,
     config: ArmControllerConfig | None = None,
     guide: GuideField | None = None,
+    goal_posture: np.ndarray | None = None,
 ) -> ArmPFNNController:
     """The PFNN controller of ``model_path`` (default: the shipped model) for scene ``model``.
 
     A model trained with the obstacle-aware guide (input group ``guide_future``) gets the
     scene's :class:`sim.guide.GuideField` (goal from the scene's goal site): ``guide`` when
-    the caller already has it, else one built here.
+    the caller already has it, else one built here. A model with a goal-posture input gets
+    ``goal_posture`` (the scene's goal witness, :attr:`sim.scenes.Scene.q_goal`) when given,
+    else an IK solution for the scene's goal site from the home pose
+    (:func:`sim.expert.solve_position_ik`, kinematic: it ignores obstacles).
 
     Raises:
         ModelMismatchError: the file is for another robot, joint order or feature layout.
@@ -43,7 +49,7 @@ def load_arm_controller(
     future_fn: FutureFn | None = None
     if feature_cfg.guide == "field":
         future_fn = (guide if guide is not None else GuideField(model)).future
-    return ArmPFNNController(
+    ctrl = ArmPFNNController(
         runtime,
         pfnn.input_layout,
         pfnn.output_layout,
@@ -54,3 +60,28 @@ def load_arm_controller(
         cfg=config,
         future_fn=future_fn,
     )
+    if feature_cfg.goal_posture:
+        ctrl.builder.set_goal_posture(
+            goal_witness(model) if goal_posture is None or len(goal_posture) == 0 else goal_posture
+        )
+    return ctrl
+
+
+def goal_witness(model: mujoco.MjModel) -> np.ndarray:
+    """Joint angles ``(n,)`` reaching the scene's goal site, from the home pose (kinematic IK).
+
+    Raises:
+        ConfigError: the IK finds none (the goal is out of reach or blocked).
+    """
+    from sim.expert import solve_position_ik
+
+    data = mujoco.MjData(model)
+    reset_home(model, data)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, GOAL_SITE)
+    if site < 0:
+        raise ConfigError(f"the scene has no {GOAL_SITE!r} site")
+    q0 = data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]].copy()
+    q = solve_position_ik(model, data.site_xpos[site].copy(), q0)
+    if q is None:
+        raise ConfigError("no joint posture reaches the goal (the PFNN needs one)")
+    return np.asarray(q, dtype=float)

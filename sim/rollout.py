@@ -262,7 +262,5 @@ def expert_policy(
     goal = np.asarray(scene.goal)
     guide = guide if guide is not None else GuideField(model, goal)
     return ExpertPolicy(
-        Expert(
-            model, goal, cfg.control_period_s, np.asarray(scene.q_goal), expert, guide=guide
-        )
+        Expert(model, goal, cfg.control_period_s, np.asarray(scene.q_goal), expert, guide=guide)
     )

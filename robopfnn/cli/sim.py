@@ -60,6 +60,19 @@ def register(sub: Any) -> None:
         help="weight of the expert's soft clearance task, which keeps links off the hard 3 cm "
         "limit (0 = hard limit only) [sim.expert.ExpertConfig's default]",
     )
+    p.add_argument(
+        "--goal-posture",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="add the gap to the scene's collision-free goal posture to the PFNN input [on]",
+    )
+    p.add_argument(
+        "--expert-witness-first",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="when the expert stalls, first move in joint space toward the goal posture, then "
+        "plan, then via points (--no-...: plan, via points, goal posture) [on]",
+    )
     p.add_argument("--append", type=Path, help="dataset whose rows are prepended to the output")
     p.set_defaults(func=_datagen)
 
@@ -109,6 +122,9 @@ def _datagen(args: argparse.Namespace) -> int:
     from sim.datagen import DatagenConfig, generate
     from sim.expert import ExpertConfig
 
+    expert_kw: dict[str, Any] = {"witness_first": args.expert_witness_first}
+    if args.expert_clearance is not None:
+        expert_kw["clearance_cost"] = args.expert_clearance
     cfg = DatagenConfig(
         robot=args.robot,
         episodes=args.episodes,
@@ -118,10 +134,10 @@ def _datagen(args: argparse.Namespace) -> int:
         backend=args.backend,
         handover_model=None if args.handover_model is None else str(args.handover_model),
         handover_clearance_m=args.handover_clearance,
-        features=ArmFeatureConfig(guide="field", link_points=args.link_points),
-        expert=ExpertConfig()
-        if args.expert_clearance is None
-        else ExpertConfig(clearance_cost=args.expert_clearance),
+        features=ArmFeatureConfig(
+            guide="field", link_points=args.link_points, goal_posture=args.goal_posture
+        ),
+        expert=ExpertConfig(**expert_kw),
     )
     base = None if args.append is None else Dataset.load(args.append)
     ds, outcomes = generate(cfg, args.output, append=base)
@@ -134,6 +150,8 @@ def _datagen(args: argparse.Namespace) -> int:
 
 def _rollout(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
+    import numpy as np
+
     from sim.goals import parse_goal, scene_for_goal
     from sim.guide import GuideField
     from sim.pfnn_policy import load_arm_controller
@@ -154,7 +172,15 @@ def _rollout(args: argparse.Namespace) -> int:
     policy: Any = (
         expert_policy(scene, model, cfg, guide=guide)
         if args.expert
-        else PFNNPolicy(load_arm_controller(model, args.model, robot=args.robot, guide=guide))
+        else PFNNPolicy(
+            load_arm_controller(
+                model,
+                args.model,
+                robot=args.robot,
+                guide=guide,
+                goal_posture=np.asarray(scene.q_goal),
+            )
+        )
     )
     rec = None
     if args.video:

@@ -58,6 +58,24 @@ def test_link_points_add_a_group_that_the_builder_fills_and_the_layout_names() -
     np.testing.assert_array_equal(x[lay.slices()["obst_point"]], pts.ravel())
 
 
+def test_goal_posture_group_holds_the_gap_to_the_goal_posture() -> None:
+    cfg = ArmFeatureConfig(guide="straight", goal_posture=True)
+    lay = arm_input_layout(2, 3, cfg)
+    assert lay.names[-1] == "goal_posture" and lay.size == arm_input_layout(2, 3).size + 2
+    assert feature_config_for(lay) == cfg
+    assert feature_config_for(arm_input_layout(2, 3)).goal_posture is False
+    b = ArmInputBuilder(2, 3, 0.04, cfg)
+    obs = _obs(np.array([0.1, -0.2]), np.array([0.1, 0.0, 0.0]), np.array([0.3, 0.0, 0.3]))
+    with pytest.raises(ConfigError, match="set_goal_posture"):
+        b.build(obs)
+    with pytest.raises(ConfigError, match="2 joint angles"):
+        b.set_goal_posture(np.zeros(3))
+    b.set_goal_posture(np.array([0.5, 0.5]))
+    np.testing.assert_allclose(b.build(obs)[lay.slices()["goal_posture"]], [0.4, 0.7])
+    b.reset()  # a new reach keeps the posture until it is set again
+    np.testing.assert_allclose(b.build(obs)[lay.slices()["goal_posture"]], [0.4, 0.7])
+
+
 def test_arc_direction_straight_at_same_azimuth_and_around_the_base_otherwise() -> None:
     d, n = arc_direction(np.array([0.2, 0.0, 0.1]), np.array([0.3, 0.0, 0.2]))
     np.testing.assert_allclose(d, np.array([1.0, 0.0, 1.0]) / np.sqrt(2))

@@ -137,6 +137,26 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
     np.testing.assert_allclose(last[1:], -0.05, atol=1e-6)
 
 
+def test_episode_rows_carry_the_scenes_goal_posture() -> None:
+    from sim.datagen import run_datagen_episode
+    from sim.scenes import SceneConfig, scene_from_seed
+
+    cfg = DatagenConfig(episodes=1, seed=5)
+    assert cfg.features.goal_posture
+    out = run_datagen_episode(5, cfg)
+    assert out.ok and out.X is not None
+    scene = scene_from_seed("arm", 5, SceneConfig(start_noise_rad=cfg.start_noise_rad))
+    from sim.arm_features import arm_feature_spec
+    from sim.scenes import compile_scene
+
+    n_links = arm_feature_spec(compile_scene(scene)).n_links
+    lay = arm_input_layout(7, n_links, cfg.features)
+    assert lay.size == out.X.shape[1]
+    sl = lay.slices()
+    gap = out.X[:, sl["goal_posture"]] + out.X[:, sl["q"]]  # (q_goal - q) + q
+    np.testing.assert_allclose(gap, np.tile(scene.q_goal, (len(gap), 1)), atol=1e-5)
+
+
 def test_the_experts_tuning_reaches_the_episodes() -> None:
     from sim.datagen import run_datagen_episode
     from sim.expert import ExpertConfig

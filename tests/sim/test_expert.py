@@ -83,3 +83,35 @@ def test_planner_is_reproducible(seed: int) -> None:
     )
     assert a is not None and b is not None
     assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def _stall(expert: Expert, q: np.ndarray) -> None:
+    """Feed the expert one window of steps without progress (the arm held still)."""
+    window = round(expert.cfg.stuck_window_s / expert.dt)
+    fallbacks = expert.fallbacks
+    for _ in range(window + 2):
+        expert._progress = [-1e9] * len(expert._progress)  # "was far better a window ago"
+        expert.step(q)
+        if expert.fallbacks > fallbacks:
+            return
+    raise AssertionError("the expert did not notice the stall")
+
+
+@pytest.mark.parametrize("witness_first", [True, False])
+def test_fallback_order_starts_with_the_witness_posture_by_default(witness_first: bool) -> None:
+    from sim.expert import ExpertConfig
+
+    scene = scene_from_seed("arm", 1_000_004)
+    model = compile_scene(scene)
+    cfg = ExpertConfig(witness_first=witness_first)
+    assert ExpertConfig().witness_first
+    expert = Expert(model, np.asarray(scene.goal), 0.04, np.asarray(scene.q_goal), cfg)
+    q = np.asarray(scene.q_start, dtype=float)
+    expert.reset(q)
+    _stall(expert, q)
+    if witness_first:
+        assert expert.mode == "witness"
+        _stall(expert, q)  # the witness posture stalls too: then the planner
+        assert expert.mode in ("path", "via") and expert.plans <= 1
+    else:
+        assert expert.mode in ("path", "via")

@@ -160,3 +160,34 @@ def test_shipped_default_model_drives_the_default_scene(tmp_path: Path) -> None:
     assert summary["final_error_m"] < float(
         np.linalg.norm(np.subtract(summary["goal"], [0.213, 0.0, 0.1175]))
     )
+
+
+def test_a_goal_posture_model_gets_the_scenes_witness_or_an_ik_posture(tiny_model: Path) -> None:
+    import mujoco
+
+    from sim.arm_features import arm_feature_spec
+    from sim.pfnn_policy import goal_witness, load_arm_controller
+    from sim.robot import EE_SITE, GOAL_SITE, reset_home
+    from sim.rollout import observe_data
+    from sim.scenes import compile_scene
+
+    scene = scene_for_goal("arm", np.array([0.15, 0.1, 0.2]), obstacles=2, seed=4)
+    model = compile_scene(scene)
+    data = mujoco.MjData(model)
+    reset_home(model, data)
+    adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+    dof = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+    obs = observe_data(model, data, arm_feature_spec(model), adr, dof)
+
+    def posture(ctrl: object) -> np.ndarray:
+        b = ctrl.builder  # type: ignore[attr-defined]
+        return np.asarray(b.build(obs)[b.layout.slices()["goal_posture"]] + obs.q)
+
+    given = load_arm_controller(model, tiny_model, goal_posture=np.asarray(scene.q_goal))
+    np.testing.assert_allclose(posture(given), scene.q_goal, atol=1e-9)
+    own = posture(load_arm_controller(model, tiny_model))
+    np.testing.assert_allclose(own, goal_witness(model))
+    data.qpos[adr] = own
+    mujoco.mj_kinematics(model, data)
+    ee = data.site(EE_SITE).xpos
+    assert np.linalg.norm(ee - data.site(GOAL_SITE).xpos) < 0.006
