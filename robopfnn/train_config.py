@@ -34,6 +34,9 @@ class TrainConfig:
         seed: Seed of all randomness.
         patience: Stop after this many epochs without a better validation loss (0 = never).
         device: ``"auto"`` (CUDA if present), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``.
+        select: Which epoch's weights the model file gets: ``"best"`` (lowest validation
+            loss) or ``"last"`` (the end of the run, e.g. of a full cosine cycle: when the
+            validation loss is flat, its minimum can fall on an early, undertrained epoch).
     """
 
     hidden: int = _f(512, "hidden width")
@@ -49,6 +52,7 @@ class TrainConfig:
     seed: int = _f(0, "seed of all randomness")
     patience: int = _f(10, "early stop after this many epochs without improvement (0 = off)")
     device: str = _f("auto", "auto, cpu, cuda or cuda:N")
+    select: str = _f("best", "weights to keep: best (lowest val loss) or last epoch")
 
     def __post_init__(self) -> None:
         from robopfnn.errors import ConfigError
@@ -71,6 +75,8 @@ class TrainConfig:
                 raise ConfigError(f"train config {name}={getattr(self, name)!r}, must be {rule}")
         if self.device != "auto" and not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ConfigError(f"train config device={self.device!r}: use auto, cpu or cuda[:N]")
+        if self.select not in ("best", "last"):
+            raise ConfigError(f"train config select={self.select!r}: use best or last")
 
     def to_json(self) -> dict[str, Any]:
         """Plain dict of all fields."""

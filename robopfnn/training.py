@@ -15,7 +15,7 @@ The recipe of Holden et al. 2017 with the optimiser of Loshchilov & Hutter 2017:
   Algorithm 2);
 * validation split by episode when the dataset has ``episode``, else the last rows;
   early stop after ``patience`` epochs without a better validation loss; the returned model
-  holds the best epoch's weights.
+  holds the best epoch's weights (``select="last"``: the last epoch's).
 
 Every epoch writes ``checkpoint.pt`` (model, optimiser, epoch, the generator's state, history;
 read back with ``weights_only=True``) so a run resumes exactly; plus ``history.json``,
@@ -62,7 +62,7 @@ MODEL_FILE = "model.npz"
 CHECKPOINT_FORMAT = "robopfnn-checkpoint-1"
 
 # Fields that may change between a run and its resumption.
-_RESUMABLE_CHANGES = frozenset({"epochs", "patience"})
+_RESUMABLE_CHANGES = frozenset({"epochs", "patience", "select"})
 
 __all__ = [
     "TrainConfig",
@@ -359,7 +359,7 @@ def _train(
         if set(changed) - _RESUMABLE_CHANGES:
             raise ConfigError(
                 f"{ckpt_path}: cannot resume with a different {', '.join(changed)} "
-                f"(only epochs and patience may change)"
+                f"(only epochs, patience and select may change)"
             )
         if ck["data_hash"] != data_hash:
             raise ConfigError(f"{ckpt_path}: checkpoint was trained on different data")
@@ -477,13 +477,15 @@ def _train(
             _plot(history, out_dir / "loss_curve.png")
     bar.close()
 
-    net.load_state_dict(best_state)
+    if config.select == "best":
+        net.load_state_dict(best_state)
     weights, biases = net.control_points()
     summary = dict(
         resolved,
         epochs_run=len(history),
         best_epoch=best_epoch,
         best_score=best_val,
+        selected_epoch=best_epoch if config.select == "best" else len(history) - 1,
         final_train_mse=history[-1]["train_mse"] if history else math.nan,
         stopped_early=stopped_early,
     )

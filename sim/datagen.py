@@ -83,9 +83,7 @@ class DatagenConfig:
     stop_tolerance_m: float = 0.006
     control_period_s: float = 0.04
     backend: str = "process"
-    features: ArmFeatureConfig = field(
-        default_factory=lambda: ArmFeatureConfig(guide="field", goal_posture=True)
-    )
+    features: ArmFeatureConfig = field(default_factory=lambda: ArmFeatureConfig(guide="field"))
     handover_model: str | None = None
     handover_steps: tuple[int, int] = (5, 150)
     handover_clearance_m: float = 0.0

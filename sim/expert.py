@@ -12,13 +12,14 @@ acceleration and slowed near the goal, so the commanded motion is smooth. The so
 integrated into a reference configuration, kept on a leash to the measured one, and sent as
 joint targets.
 
-Fallback when stuck (no progress for ``stuck_window_s``): first a joint-space posture task
-toward the scene's goal witness configuration (still under the collision limits; a PFNN that
-is given the witness as its ``goal_posture`` input can imitate it); if that stalls, a
-collision-free joint-space path to the witness from the RRT-Connect planner
+Fallback when stuck (no progress for ``stuck_window_s``): first a collision-free joint-space
+path to the scene's goal witness configuration from the RRT-Connect planner
 (:mod:`sim.planner`), followed at a ramped joint speed; if there is none, via points above the
-obstacles (up, over, down to the goal). Direct reaching resumes after each.
-(``ExpertConfig.witness_first=False``: planner, via points, then the witness posture.)
+obstacles (up, over, down to the goal); if that stalls too, a joint-space posture task toward
+the witness (still under collision limits). Direct reaching resumes after each.
+With ``ExpertConfig.witness_first`` the posture task toward the witness comes first (a motion
+that a PFNN given the witness as its ``goal_posture`` input can imitate), then the planner,
+then via points.
 An exact-distance filter rejects any IK step that would go deeper inside the safety margin.
 """
 
@@ -76,10 +77,12 @@ class ExpertConfig:
             (100 held-out scenes, same success and fallbacks), and the PFNNs trained on its
             demonstrations succeed more often (``docs/training.md``).
         clearance_gain: Fraction of the clearance shortfall it makes up per step.
-        witness_first: Fallback order. True: the first time direct reaching stalls, a
-            joint-space posture task toward the witness (a motion that a policy given the
-            witness can imitate), then the planner, then via points; False: planner, via
-            points, witness.
+        witness_first: Fallback order. False: planner, via points, witness posture. True:
+            the first time direct reaching stalls, a joint-space posture task toward the
+            witness (a motion that a policy given the witness can imitate), then the planner,
+            then via points. Same expert success on 100 held-out scenes (99), but PFNNs
+            trained on its data (with ``goal_posture`` inputs) did not do better
+            (``docs/training.md``), so it is off by default.
     """
 
     max_speed: float = 0.15
@@ -98,7 +101,7 @@ class ExpertConfig:
     clearance_distance: float = 0.06
     clearance_cost: float = 0.5
     clearance_gain: float = 0.3
-    witness_first: bool = True
+    witness_first: bool = False
 
 
 class Expert:

@@ -102,7 +102,8 @@ def _train(args: argparse.Namespace) -> int:
         print(
             f"wrote {out} ({model.nx}-{model.hidden}-{model.hidden}-{model.ny}, "
             f"{s['epochs_run']} epochs, best epoch {s['best_epoch']}, "
-            f"best {'val' if s['n_val'] else 'train'} mse {s['best_score']:.5g}); run dir {run_dir}"
+            f"best {'val' if s['n_val'] else 'train'} mse {s['best_score']:.5g}, "
+            f"kept epoch {s['selected_epoch']}); run dir {run_dir}"
         )
     return 0
 

@@ -63,15 +63,15 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--goal-posture",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="add the gap to the scene's collision-free goal posture to the PFNN input [on]",
+        default=False,
+        help="add the gap to the scene's collision-free goal posture to the PFNN input [off]",
     )
     p.add_argument(
         "--expert-witness-first",
         action=argparse.BooleanOptionalAction,
-        default=True,
+        default=False,
         help="when the expert stalls, first move in joint space toward the goal posture, then "
-        "plan, then via points (--no-...: plan, via points, goal posture) [on]",
+        "plan, then via points (default: plan, via points, goal posture) [off]",
     )
     p.add_argument("--append", type=Path, help="dataset whose rows are prepended to the output")
     p.set_defaults(func=_datagen)

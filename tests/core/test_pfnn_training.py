@@ -141,6 +141,30 @@ def test_early_stop_returns_the_best_epoch(tmp_path: Path) -> None:
     assert mse == pytest.approx(s["best_score"], rel=1e-4)
 
 
+def test_select_last_keeps_the_final_epoch_and_resumes_into_it(tmp_path: Path) -> None:
+    ds = phase_dataset(noise_val=True)  # validation stops improving early
+    cfg = TrainConfig(hidden=16, epochs=8, lr=1e-2, patience=0, val_fraction=0.25, keep_prob=1.0)
+    best = train(ds, cfg, tmp_path / "a")
+    assert best.train_config["selected_epoch"] == best.train_config["best_epoch"] < 7
+    last = train(ds, TrainConfig(**{**cfg.to_json(), "select": "last"}), tmp_path / "b")
+    assert last.train_config["selected_epoch"] == 7
+    assert last.train_config["best_epoch"] == best.train_config["best_epoch"]
+    assert not np.array_equal(best.weights[0], last.weights[0])
+    # the last epoch's weights are the ones the checkpoint holds for going on
+    ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    net = PFNN(4, 2, 16)
+    net.load_state_dict(ck["model"])
+    np.testing.assert_array_equal(net.control_points()[0][0], last.weights[0])
+    # a finished run re-selects without training: select may change on resume
+    again = train(
+        ds, TrainConfig(**{**cfg.to_json(), "select": "last"}), tmp_path / "a", resume=True
+    )
+    for u, v in zip(_weights(again), _weights(last), strict=True):
+        np.testing.assert_array_equal(u, v)
+    with pytest.raises(ConfigError, match="select"):
+        TrainConfig(select="first")
+
+
 def test_validation_split_by_episode_else_tail() -> None:
     ds = phase_dataset(episodes=12)
     tr, va = split_rows(ds, 0.25, np.random.default_rng(0))

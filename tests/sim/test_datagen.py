@@ -138,11 +138,14 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
 
 
 def test_episode_rows_carry_the_scenes_goal_posture() -> None:
+    from robopfnn.controller import ArmFeatureConfig
     from sim.datagen import run_datagen_episode
     from sim.scenes import SceneConfig, scene_from_seed
 
-    cfg = DatagenConfig(episodes=1, seed=5)
-    assert cfg.features.goal_posture
+    assert not DatagenConfig().features.goal_posture
+    cfg = DatagenConfig(
+        episodes=1, seed=5, features=ArmFeatureConfig(guide="field", goal_posture=True)
+    )
     out = run_datagen_episode(5, cfg)
     assert out.ok and out.X is not None
     scene = scene_from_seed("arm", 5, SceneConfig(start_noise_rad=cfg.start_noise_rad))

@@ -104,7 +104,7 @@ def test_fallback_order_starts_with_the_witness_posture_by_default(witness_first
     scene = scene_from_seed("arm", 1_000_004)
     model = compile_scene(scene)
     cfg = ExpertConfig(witness_first=witness_first)
-    assert ExpertConfig().witness_first
+    assert not ExpertConfig().witness_first  # the documented recipe's expert
     expert = Expert(model, np.asarray(scene.goal), 0.04, np.asarray(scene.q_goal), cfg)
     q = np.asarray(scene.q_start, dtype=float)
     expert.reset(q)

@@ -162,8 +162,19 @@ def test_shipped_default_model_drives_the_default_scene(tmp_path: Path) -> None:
     )
 
 
-def test_a_goal_posture_model_gets_the_scenes_witness_or_an_ik_posture(tiny_model: Path) -> None:
+def test_a_goal_posture_model_gets_the_scenes_witness_or_an_ik_posture(tmp_path: Path) -> None:
     import mujoco
+
+    from robopfnn.controller import ArmFeatureConfig
+    from robopfnn.modelfile import save_model
+    from robopfnn.training import TrainConfig, train
+
+    feats = ArmFeatureConfig(guide="field", goal_posture=True)
+    ds, _ = generate(DatagenConfig(episodes=2, seed=20, workers=1, features=feats), tmp_path / "d")
+    assert "goal_posture" in ds.input_layout.names
+    cfg = TrainConfig(hidden=8, epochs=1, batch_size=64, val_fraction=0.0, device="cpu")
+    tiny_model = tmp_path / "gp.npz"
+    save_model(train(ds, cfg, tmp_path / "run"), tiny_model)
 
     from sim.arm_features import arm_feature_spec
     from sim.pfnn_policy import goal_witness, load_arm_controller
