@@ -7,7 +7,8 @@ Scenes come from :func:`sim.scenes.scene_from_seed` with seeds ``seed .. seed + 
 ``pfnn`` and ``expert``, each with ``success_rate``, aggregate figures and ``episodes``, the
 per-episode results; the expert's also count its fallbacks), ``by_expert_fallback`` (the
 PFNN's successes on the scenes where the expert fell back and on the others) and
-``pfnn_failed_seeds``, plus ``report.md`` and ``report.png``.
+``pfnn_failed_seeds`` and ``pfnn_failures`` (the failures by kind, :func:`failure_kinds`), plus
+``report.md`` and ``report.png``.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ def _failed(seed: int, max_time: float, reason: str) -> dict[str, Any]:
         "success": False,
         "time_s": max_time,
         "final_error_m": float("nan"),
+        "min_error_m": float("nan"),
         "min_clearance_m": float("nan"),
         "collisions": 0,
         "floor_contacts": 0,
@@ -103,6 +105,30 @@ def fallback_breakdown(pfnn: list[dict[str, Any]], expert: list[dict[str, Any]])
         "scenes_without_fallback": len(without),
         "pfnn_success_without_fallback": sum(e["success"] for e in without),
     }
+
+
+NEAR_MISS_M = 0.05
+"""A failure without contact whose end effector came this close to the goal is a near miss."""
+
+
+def failure_kinds(episodes: list[dict[str, Any]], near_m: float = NEAR_MISS_M) -> dict[str, int]:
+    """Failed episodes by kind: ``contact`` (touched an obstacle, reached or not),
+    ``near_miss`` (no contact, came within ``near_m`` of the goal but not within tolerance:
+    a stall in the final approach), ``far`` (no contact, never that close) and ``error`` (the
+    controller could not run)."""
+    kinds = {"contact": 0, "near_miss": 0, "far": 0, "error": 0}
+    for e in episodes:
+        if e["success"]:
+            continue
+        if "error" in e:
+            kinds["error"] += 1
+        elif e["collisions"] > 0:
+            kinds["contact"] += 1
+        elif e.get("min_error_m", np.inf) < near_m:
+            kinds["near_miss"] += 1
+        else:
+            kinds["far"] += 1
+    return kinds
 
 
 def evaluate(
@@ -152,6 +178,7 @@ def evaluate(
     report["pfnn_vs_expert"] = report["pfnn"]["success_rate"] / e_rate if e_rate else None
     report["by_expert_fallback"] = fallback_breakdown(pf, ex)
     report["pfnn_failed_seeds"] = [e["seed"] for e in pf if not e["success"]]
+    report["pfnn_failures"] = failure_kinds(pf)
     (out / "report.json").write_text(json.dumps(report, indent=1))
     (out / "report.md").write_text(markdown(report))
     plot(report, out / "report.png")
@@ -221,6 +248,14 @@ def markdown(report: dict[str, Any]) -> str:
     failed = report.get("pfnn_failed_seeds")
     if failed:
         lines += [f"PFNN failed on seeds: {', '.join(str(s) for s in failed)}.", ""]
+    kinds = report.get("pfnn_failures")
+    if kinds and failed:
+        lines += [
+            f"PFNN failures by kind: {kinds['contact']} touched an obstacle, "
+            f"{kinds['near_miss']} stalled within {NEAR_MISS_M * 100:.0f} cm of the goal without "
+            f"contact, {kinds['far']} stayed farther away, {kinds['error']} could not run.",
+            "",
+        ]
     return "\n".join(lines)
 
 

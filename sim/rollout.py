@@ -8,7 +8,8 @@ end effector is within ``stop_tolerance_m`` of the goal or after ``max_time_s``.
 
 Result keys (``EpisodeResult.summary()``, the JSON of ``robopfnn rollout``): ``reached`` (end
 effector came within ``tolerance_m``), ``success`` (reached with no obstacle contact),
-``time_s`` (time to reach, or the time limit), ``final_error_m``, ``min_clearance_m`` (smallest
+``time_s`` (time to reach, or the time limit), ``final_error_m``, ``min_error_m`` (the closest
+the end effector came to the goal), ``min_clearance_m`` (smallest
 link-obstacle distance seen, capped at the feature range), ``collisions`` (control steps with at
 least one robot-obstacle contact), ``floor_contacts``, ``self_contacts``, ``steps``, ``seed``.
 """
@@ -68,6 +69,7 @@ class EpisodeResult:
     time_s: float
     final_error_m: float
     min_clearance_m: float
+    min_error_m: float
     collisions: int
     floor_contacts: int
     self_contacts: int
@@ -90,6 +92,7 @@ class EpisodeResult:
             "success": bool(self.success),
             "time_s": round(self.time_s, 4),
             "final_error_m": round(self.final_error_m, 5),
+            "min_error_m": round(self.min_error_m, 5),
             "min_clearance_m": round(self.min_clearance_m, 5),
             "collisions": int(self.collisions),
             "floor_contacts": int(self.floor_contacts),
@@ -172,6 +175,7 @@ def run_episode(
     errors: list[float] = []
     contact: list[bool] = []
     err = float(np.linalg.norm(env.data.site_xpos[spec.ee_site] - goal))
+    min_err = err
     step = 0
     if action_noise > 0 and rng is None:
         raise ValueError("action_noise needs an rng")
@@ -196,6 +200,7 @@ def run_episode(
         obs = observe(env, spec)
         min_clear = min(min_clear, feats.min_clearance(obs.obst_dist))
         err = float(np.linalg.norm(env.data.site_xpos[spec.ee_site] - goal))
+        min_err = min(min_err, err)
         if on_frame is not None:
             on_frame(model, env.data)
         if reached_t is None and err < cfg.tolerance_m:
@@ -207,6 +212,7 @@ def run_episode(
         time_s=float(reached_t if reached_t is not None else env.data.time),
         final_error_m=err,
         min_clearance_m=min_clear,
+        min_error_m=min_err,
         collisions=int(collisions),
         floor_contacts=int(floor),
         self_contacts=int(selfc),

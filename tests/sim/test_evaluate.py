@@ -9,7 +9,7 @@ import pytest
 
 from robopfnn.cli import main
 from robopfnn.errors import ConfigError
-from sim.evaluate import EvalConfig, fallback_breakdown, markdown
+from sim.evaluate import EvalConfig, failure_kinds, fallback_breakdown, markdown
 
 
 def test_report_of_three_scenes_is_consistent(tmp_path: Path) -> None:
@@ -37,6 +37,11 @@ def test_report_of_three_scenes_is_consistent(tmp_path: Path) -> None:
     assert report["pfnn_failed_seeds"] == [
         e["seed"] for e in report["pfnn"]["episodes"] if not e["success"]
     ]
+    kinds = report["pfnn_failures"]
+    assert kinds == failure_kinds(report["pfnn"]["episodes"])
+    assert sum(kinds.values()) == len(report["pfnn_failed_seeds"])
+    for e in report["pfnn"]["episodes"]:  # the closest approach bounds the final error
+        assert e["min_error_m"] <= e["final_error_m"] + 1e-9
     md = (out / "report.md").read_text()
     assert md == markdown(report)
     assert "| success rate |" in md and "needed its fallback" in md
@@ -51,6 +56,22 @@ def test_fallback_breakdown_counts_by_the_experts_scenes() -> None:
         "scenes_without_fallback": 2,
         "pfnn_success_without_fallback": 1,
     }
+
+
+def test_failure_kinds_split_contact_near_misses_and_far_stalls() -> None:
+    def ep(success: bool, collisions: int, min_err: float, **kw: object) -> dict[str, object]:
+        return {"success": success, "collisions": collisions, "min_error_m": min_err, **kw}
+
+    eps = [
+        ep(True, 0, 0.01),
+        ep(False, 3, 0.01),  # reached but touched
+        ep(False, 1, 0.30),
+        ep(False, 0, 0.03),  # stalled 3 cm short
+        ep(False, 0, 0.20),
+        ep(False, 0, float("nan"), error="model mismatch"),
+    ]
+    assert failure_kinds(eps) == {"contact": 2, "near_miss": 1, "far": 1, "error": 1}
+    assert failure_kinds(eps, near_m=0.25)["near_miss"] == 2
 
 
 def test_training_seeds_are_refused() -> None:
