@@ -43,72 +43,40 @@ def register(sub: Any) -> None:
     """Add ``scan``, ``calibrate``, ``mock-rig`` and ``deploy``."""
     p = sub.add_parser("scan", help="list the Dynamixel servos on a port (broadcast ping)")
     p.add_argument("--port", required=True, help="serial device or pyserial URL")
-    p.add_argument(
-        "--baud",
-        type=int,
-        default=None,
-        help="baud rate [bit/s] (default: the robot's, else 1000000)",
-    )
+    p.add_argument("--baud", type=int, default=None,
+                   help="baud rate [bit/s] (default: the robot's, else 1000000)")
     p.add_argument("--robot", default=None, help="check the servos against this robot's map")
-    p.add_argument(
-        "--reboot",
-        type=int,
-        nargs="*",
-        default=(),
-        metavar="ID",
-        help="reboot these IDs first (clears a hardware-error shutdown)",
-    )
-    p.add_argument(
-        "--find-baud",
-        action="store_true",
-        help="try every supported baud rate and report where servos answer",
-    )
-    p.add_argument(
-        "--latency-ms",
-        type=float,
-        default=None,
-        help="USB latency allowance per direction [ms] (default: the adapter's "
-        "latency timer from sysfs)",
-    )
+    p.add_argument("--reboot", type=int, nargs="*", default=(), metavar="ID",
+                   help="reboot these IDs first (clears a hardware-error shutdown)")
+    p.add_argument("--find-baud", action="store_true",
+                   help="try every supported baud rate and report where servos answer")
+    p.add_argument("--latency-ms", type=float, default=None,
+                   help="USB latency allowance per direction [ms] (default: the adapter's "
+                        "latency timer from sysfs)")
     p.set_defaults(func=_cmd_scan)
 
     p = sub.add_parser("calibrate", help="record servo zero offsets and write servos.toml")
     p.add_argument("--robot", required=True)
     p.add_argument("--port", required=True)
     p.add_argument("--baud", type=int, default=None)
-    p.add_argument(
-        "--pose",
-        type=Path,
-        default=None,
-        help="JSON/TOML {joint: angle_rad} of the calibration pose (default all 0)",
-    )
-    p.add_argument(
-        "--out", type=Path, default=None, help="servos.toml to write (default: the robot's own)"
-    )
+    p.add_argument("--pose", type=Path, default=None,
+                   help="JSON/TOML {joint: angle_rad} of the calibration pose (default all 0)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="servos.toml to write (default: the robot's own)")
     p.add_argument("--yes", action="store_true", help="do not wait for Enter")
-    p.add_argument(
-        "--latency-ms",
-        type=float,
-        default=None,
-        help="USB latency allowance per direction [ms] (default: the adapter's "
-        "latency timer from sysfs)",
-    )
+    p.add_argument("--latency-ms", type=float, default=None,
+                   help="USB latency allowance per direction [ms] (default: the adapter's "
+                        "latency timer from sysfs)")
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("mock-rig", help="serve virtual servos on a pty (prints its path)")
     p.add_argument("--robot", required=True)
     p.add_argument("--baud", type=int, default=None)
-    p.add_argument(
-        "--fault",
-        action="append",
-        default=[],
-        metavar="SPEC",
-        help="inject KIND[:ID][@AFTER_PACKETS][=VALUE]; KIND: silent, crc, delay "
-        "(ms), alert (bits), temp (degC), voltage (V), disconnect",
-    )
-    p.add_argument(
-        "--wire-time", action="store_true", help="emulate transmission time at the baud rate"
-    )
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject KIND[:ID][@AFTER_PACKETS][=VALUE]; KIND: silent, crc, delay "
+                        "(ms), alert (bits), temp (degC), voltage (V), disconnect")
+    p.add_argument("--wire-time", action="store_true",
+                   help="emulate transmission time at the baud rate")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_mock_rig)
 
@@ -118,44 +86,23 @@ def register(sub: Any) -> None:
     p.add_argument("--baud", type=int, default=None)
     p.add_argument("--goal", default=None, help="goal X,Y,Z [m] for the PFNN controller")
     p.add_argument("--model", type=Path, default=None, help="PFNN model file")
-    p.add_argument(
-        "--trajectory",
-        type=Path,
-        default=None,
-        help="stream a CSV/npz joint trajectory instead of the controller",
-    )
+    p.add_argument("--trajectory", type=Path, default=None,
+                   help="stream a CSV/npz joint trajectory instead of the controller")
     p.add_argument("--obstacles", type=int, default=0)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--rate",
-        type=float,
-        default=None,
-        help="control rate [Hz] (default: the PFNN model's control rate with --goal, "
-        "100 Hz with --trajectory)",
-    )
+    p.add_argument("--rate", type=float, default=None,
+                   help="control rate [Hz] (default: the PFNN model's control rate with --goal, "
+                        "100 Hz with --trajectory)")
     p.add_argument("--max-step", type=float, default=0.05, help="max change per tick [rad]")
     p.add_argument("--max-seconds", type=float, default=60.0, help="stop after this long [s]")
-    p.add_argument(
-        "--log",
-        type=Path,
-        default=Path("deploy_log.csv"),
-        help="per-tick CSV log; a .png plot and a .json summary go beside it",
-    )
+    p.add_argument("--log", type=Path, default=Path("deploy_log.csv"),
+                   help="per-tick CSV log; a .png plot and a .json summary go beside it")
     p.add_argument("--dry-run", action="store_true", help="stream into an in-process mock rig")
-    p.add_argument(
-        "--fault",
-        action="append",
-        default=[],
-        metavar="SPEC",
-        help="with --dry-run: inject a mock-rig fault (see mock-rig --help)",
-    )
-    p.add_argument(
-        "--latency-ms",
-        type=float,
-        default=None,
-        help="USB latency allowance per direction [ms] (default: the adapter's "
-        "latency timer from sysfs)",
-    )
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="with --dry-run: inject a mock-rig fault (see mock-rig --help)")
+    p.add_argument("--latency-ms", type=float, default=None,
+                   help="USB latency allowance per direction [ms] (default: the adapter's "
+                        "latency timer from sysfs)")
     p.set_defaults(func=_cmd_deploy)
 
 
@@ -203,13 +150,13 @@ def _cmd_scan(args: argparse.Namespace) -> int:
             for b in SUPPORTED_BAUDRATES:
                 port.setBaudRate(b)
                 ids = sorted(ph.broadcastPing(port)[0])
-                print(f"{b:>8} baud: {', '.join(map(str, ids)) if ids else 'no servo'}", flush=True)
+                print(f"{b:>8} baud: {', '.join(map(str, ids)) if ids else 'no servo'}",
+                      flush=True)
                 if ids:
                     hits[b] = ids
             if not hits:
-                raise HardwareError(
-                    f"no servo answered on {args.port} at any baud rate: {CHECKLIST}"
-                )
+                raise HardwareError(f"no servo answered on {args.port} at any baud rate: "
+                                    f"{CHECKLIST}")
             return 0
         for servo_id in args.reboot:
             result, _ = ph.reboot(port, servo_id)
@@ -272,12 +219,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         if failed:
             raise HardwareError(f"servo(s) {failed} did not accept torque off")
         if not args.yes:
-            print(
-                "Torque is off. Put the robot in the calibration pose "
-                f"({'all joints at 0 rad' if args.pose is None else args.pose}), then press "
-                "Enter.",
-                flush=True,
-            )
+            print("Torque is off. Put the robot in the calibration pose "
+                  f"({'all joints at 0 rad' if args.pose is None else args.pose}), then press "
+                  "Enter.", flush=True)
             sys.stdin.readline()
         state = bus.read_state()
         if not state.valid.all():
@@ -300,9 +244,7 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
 
     servo_map = _servo_map(args.robot)
     config = MockRigConfig(
-        baudrate=args.baud or servo_map.baudrate,
-        wire_time=args.wire_time,
-        seed=args.seed,
+        baudrate=args.baud or servo_map.baudrate, wire_time=args.wire_time, seed=args.seed,
         faults=tuple(Fault.parse(s) for s in args.fault),
     )
     rig = MockRig.from_servo_map(servo_map, config)
@@ -313,13 +255,8 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     print(rig.port_path, flush=True)
-    log.info(
-        "mock rig for %r: %d servos at %d baud on %s",
-        servo_map.robot,
-        len(servo_map.servos),
-        config.baudrate,
-        rig.port_path,
-    )
+    log.info("mock rig for %r: %d servos at %d baud on %s", servo_map.robot,
+             len(servo_map.servos), config.baudrate, rig.port_path)
     try:
         rig.serve()
     finally:
@@ -398,39 +335,32 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
                 f"the PFNN target source (sim.deploy.make_target_source) is unavailable: {exc}; "
                 "use --trajectory FILE"
             ) from None
-        source = make_target_source(
-            args.robot, np.asarray(goal), args.model, obstacles=args.obstacles, seed=args.seed
-        )
+        source = make_target_source(args.robot, np.asarray(goal), args.model,
+                                    obstacles=args.obstacles, seed=args.seed)
         rate = args.rate or _model_rate_hz(args.robot, args.model)
         what = f"PFNN to goal {goal}"
     baud = args.baud or servo_map.baudrate
     rig = None
     if args.dry_run:
-        rig = MockRig.from_servo_map(
-            servo_map,
-            MockRigConfig(baudrate=baud, faults=tuple(Fault.parse(s) for s in args.fault)),
-            q0=_home_pose(servo_map),
-        )
+        rig = MockRig.from_servo_map(servo_map, MockRigConfig(
+            baudrate=baud, faults=tuple(Fault.parse(s) for s in args.fault)),
+            q0=_home_pose(servo_map))
         rig.start()
         port_name = rig.port_path
     else:
         port_name = args.port
     max_ticks = max(1, int(args.max_seconds * rate))
     try:
-        port = open_port(
-            port_name,
-            baud,
-            args.latency_ms if args.latency_ms is not None else (20.0 if args.dry_run else None),
-        )
+        port = open_port(port_name, baud, args.latency_ms if args.latency_ms is not None
+                         else (20.0 if args.dry_run else None))
         bus = Bus(port, servo_map)
         try:
             bus.verify()
             limits = bus.configure()
             cfg = StreamConfig(rate_hz=rate, max_step_rad=args.max_step, max_ticks=max_ticks)
             log.info("deploying %s to %s on %s", what, args.robot, port_name)
-            result = Streamer(
-                bus, cfg, args.log, limits, meta={"source": what, "dry_run": bool(args.dry_run)}
-            ).run(source)
+            result = Streamer(bus, cfg, args.log, limits, meta={
+                "source": what, "dry_run": bool(args.dry_run)}).run(source)
         finally:
             bus.close()
     finally:
@@ -438,29 +368,14 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
             rig.close()
     summary = result.summary()
     summary["bus_stats"] = vars(bus.stats)
-    summary["config"] = {
-        k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k != "func"
-    }
+    summary["config"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
+                         if k != "func"}
     json_path = args.log.with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
     png_path = args.log.with_suffix(".png")
     plot_log(load_log(args.log), png_path)
-    print(
-        json.dumps(
-            {
-                k: summary[k]
-                for k in (
-                    "reason",
-                    "message",
-                    "ticks",
-                    "period_mean_s",
-                    "period_std_s",
-                    "overruns",
-                    "torque_off_failed",
-                )
-            }
-        )
-    )
+    print(json.dumps({k: summary[k] for k in ("reason", "message", "ticks", "period_mean_s",
+                                              "period_std_s", "overruns", "torque_off_failed")}))
     print(f"log {args.log}, plot {png_path}, summary {json_path}")
     if args.goal is not None:  # the controller must reach the goal; --max-seconds is a miss
         return 0 if result.reason is StopReason.DONE else 1
@@ -500,11 +415,8 @@ def plot_log(stream_log: StreamLog, path: Path) -> None:
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     end = stream_log.meta.get("end", {})
-    fig.suptitle(
-        f"{stream_log.meta.get('robot', '')}: {stream_log.meta.get('source', '')} "
-        f"- stop: {end.get('reason', 'unknown (log truncated)')}",
-        fontsize=10,
-    )
+    fig.suptitle(f"{stream_log.meta.get('robot', '')}: {stream_log.meta.get('source', '')} "
+                 f"- stop: {end.get('reason', 'unknown (log truncated)')}", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

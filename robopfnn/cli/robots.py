@@ -200,13 +200,8 @@ def _cmd_stand(args: argparse.Namespace) -> int:
     config.out.parent.mkdir(parents=True, exist_ok=True)
     fig, (ax, ax_img) = plt.subplots(1, 2, figsize=(10, 4.5))
     h0 = result.start_height_m
-    ax.axhspan(
-        h0 * (1 - HEIGHT_TOLERANCE),
-        h0 * (1 + HEIGHT_TOLERANCE),
-        color="g",
-        alpha=0.12,
-        label="±10 % band",
-    )
+    ax.axhspan(h0 * (1 - HEIGHT_TOLERANCE), h0 * (1 + HEIGHT_TOLERANCE), color="g", alpha=0.12,
+               label="±10 % band")
     ax.plot(times, heights, lw=1.5, label=f"{result.tracked} height")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("height [m]")

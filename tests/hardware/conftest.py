@@ -17,24 +17,15 @@ from hardware.servo_map import ServoMap, load_servo_map, parse_servo_map
 LATENCY_MS = 15.0
 
 
-def _small_map(
-    models: tuple[str, ...] = ("XM430-W350", "XL430-W250", "XL330-M288"), baudrate: int = 1_000_000
-) -> ServoMap:
+def _small_map(models: tuple[str, ...] = ("XM430-W350", "XL430-W250", "XL330-M288"),
+              baudrate: int = 1_000_000) -> ServoMap:
     """A map of ``len(models)`` servos with IDs 1.. and limits +-1.5 rad (+-0.4 for XL330)."""
     servos = []
     for k, model in enumerate(models):
         lim = 0.4 if model == "XL330-M288" else 1.5
-        servos.append(
-            {
-                "joint": f"j{k}",
-                "id": k + 1,
-                "model": model,
-                "direction": -1 if k % 2 else 1,
-                "zero_offset": 2048,
-                "min_rad": -lim,
-                "max_rad": lim,
-            }
-        )
+        servos.append({"joint": f"j{k}", "id": k + 1, "model": model,
+                       "direction": -1 if k % 2 else 1, "zero_offset": 2048,
+                       "min_rad": -lim, "max_rad": lim})
     return parse_servo_map({"robot": "test", "baudrate": baudrate, "servo": servos}, "test map")
 
 
@@ -71,10 +62,10 @@ def make_bus() -> Iterator[Callable[..., Bus]]:
     """Factory: ``make_bus(rig, servo_map, latency_ms=..., **BusConfig fields)``."""
     buses: list[Bus] = []
 
-    def make(rig: MockRig, servo_map: ServoMap, latency_ms: float = LATENCY_MS, **kw: Any) -> Bus:
-        bus = Bus(
-            open_port(rig.port_path, rig.config.baudrate, latency_ms), servo_map, BusConfig(**kw)
-        )
+    def make(rig: MockRig, servo_map: ServoMap, latency_ms: float = LATENCY_MS, **kw: Any
+             ) -> Bus:
+        bus = Bus(open_port(rig.port_path, rig.config.baudrate, latency_ms), servo_map,
+                  BusConfig(**kw))
         buses.append(bus)
         return bus
 

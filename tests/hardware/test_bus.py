@@ -20,9 +20,8 @@ RigFactory = Callable[..., MockRig]
 BusFactory = Callable[..., Bus]
 
 
-def test_configure_writes_the_setup(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+def test_configure_writes_the_setup(small_map: Callable[..., ServoMap], make_rig: RigFactory,
+                                    make_bus: BusFactory) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m, profile_velocity=200, bus_watchdog_s=0.1)
@@ -34,10 +33,8 @@ def test_configure_writes_the_setup(
     for servo_id, (lo, hi) in zip(m.ids, bus.position_limits_ticks(), strict=True):
         assert rig.register(servo_id, Reg.RETURN_DELAY_TIME) == 0
         assert rig.register(servo_id, Reg.OPERATING_MODE) == 3
-        assert (
-            rig.register(servo_id, Reg.MIN_POSITION_LIMIT),
-            rig.register(servo_id, Reg.MAX_POSITION_LIMIT),
-        ) == (lo, hi)
+        assert (rig.register(servo_id, Reg.MIN_POSITION_LIMIT),
+                rig.register(servo_id, Reg.MAX_POSITION_LIMIT)) == (lo, hi)
         assert rig.register(servo_id, Reg.BUS_WATCHDOG) == 5  # 100 ms / 20 ms
         assert rig.register(servo_id, Reg.PROFILE_VELOCITY) == 200
         assert rig.register(servo_id, Reg.TORQUE_ENABLE) == 0
@@ -47,9 +44,8 @@ def test_configure_writes_the_setup(
     assert bus.read_health().temperature_c[0] == 40.0
 
 
-def test_goals_round_trip(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+def test_goals_round_trip(small_map: Callable[..., ServoMap], make_rig: RigFactory,
+                          make_bus: BusFactory) -> None:
     m = small_map()
     rig = make_rig(m, time_constant_s=0.005)
     bus = make_bus(rig, m)
@@ -67,9 +63,9 @@ def test_goals_round_trip(
     np.testing.assert_allclose(state.position, goals, atol=1)
 
 
-def test_verify_names_missing_and_wrong_servos(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+def test_verify_names_missing_and_wrong_servos(small_map: Callable[..., ServoMap],
+                                               make_rig: RigFactory, make_bus: BusFactory
+                                               ) -> None:
     m = small_map()
     rig = make_rig(m)
     doc = servo_map_document(m)
@@ -82,9 +78,8 @@ def test_verify_names_missing_and_wrong_servos(
         make_bus(rig, parse_servo_map(doc)).verify()
 
 
-def test_silent_servo_only_blanks_itself(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+def test_silent_servo_only_blanks_itself(small_map: Callable[..., ServoMap],
+                                         make_rig: RigFactory, make_bus: BusFactory) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m, latency_ms=3, retries=1)
@@ -96,9 +91,9 @@ def test_silent_servo_only_blanks_itself(
     assert bus.stats.failed_reads == 1
 
 
-def test_corrupt_replies_are_counted_and_recovered(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+def test_corrupt_replies_are_counted_and_recovered(small_map: Callable[..., ServoMap],
+                                                   make_rig: RigFactory, make_bus: BusFactory
+                                                   ) -> None:
     m = small_map()
     rig = make_rig(m, seed=3)
     bus = make_bus(rig, m, latency_ms=3, retries=4)
@@ -109,9 +104,8 @@ def test_corrupt_replies_are_counted_and_recovered(
     assert sum(valid) >= 18  # with 4 retries a tick fails with p = 0.5**5 per servo
 
 
-def test_alert_bit_raises_decoded_status(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+def test_alert_bit_raises_decoded_status(small_map: Callable[..., ServoMap],
+                                         make_rig: RigFactory, make_bus: BusFactory) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m)
@@ -128,9 +122,8 @@ def test_alert_bit_raises_decoded_status(
     bus.configure()
 
 
-def test_disconnect_raises_port_disconnected(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+def test_disconnect_raises_port_disconnected(small_map: Callable[..., ServoMap],
+                                             make_rig: RigFactory, make_bus: BusFactory) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m)
@@ -163,8 +156,7 @@ def test_pyserial_url_port(small_map: Callable[..., ServoMap], tmp_path: Path) -
 
 
 def test_reply_later_than_the_timeout_counts_as_missing(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory
-) -> None:
+        small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m, latency_ms=2, retries=1)  # packet timeout about 6 ms

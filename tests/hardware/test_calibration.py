@@ -15,14 +15,12 @@ from robopfnn.errors import ConfigError
 
 def test_known_values(small_map: Callable[..., ServoMap]) -> None:
     cal = Calibration(small_map())  # directions +1, -1, +1, zero offsets 2048
-    np.testing.assert_array_equal(
-        cal.to_ticks(np.array([math.pi / 2, math.pi / 2, -0.1])), [3072, 1024, 2048 - 65]
-    )
+    np.testing.assert_array_equal(cal.to_ticks(np.array([math.pi / 2, math.pi / 2, -0.1])),
+                                  [3072, 1024, 2048 - 65])
     np.testing.assert_allclose(cal.to_rad([3072, 1024, 2048]), [math.pi / 2, math.pi / 2, 0.0])
     # 1 velocity unit = 0.229 rev/min = 0.229 * 2 pi / 60 rad/s; direction applies.
-    np.testing.assert_allclose(
-        cal.velocity_to_rad_s([100, 100, 0]), [2.398082, -2.398082, 0.0], rtol=1e-6
-    )
+    np.testing.assert_allclose(cal.velocity_to_rad_s([100, 100, 0]),
+                               [2.398082, -2.398082, 0.0], rtol=1e-6)
     current, load = cal.effort([100, 500, 300])
     np.testing.assert_allclose(current, [0.269, np.nan, 0.3])  # XM430 2.69 mA, XL330 1 mA
     np.testing.assert_allclose(load, [np.nan, -0.5, np.nan])  # XL430 0.1 % units, dir -1
@@ -33,9 +31,8 @@ def test_agrees_with_servo_entry(arm_map: ServoMap) -> None:
     rng = np.random.default_rng(1)
     for _ in range(20):
         q = rng.uniform(arm_map.lower, arm_map.upper)
-        np.testing.assert_array_equal(
-            cal.to_ticks(q), [s.to_ticks(a) for s, a in zip(arm_map.servos, q, strict=True)]
-        )
+        np.testing.assert_array_equal(cal.to_ticks(q), [s.to_ticks(a) for s, a in
+                                                        zip(arm_map.servos, q, strict=True)])
         np.testing.assert_allclose(cal.to_rad(cal.to_ticks(q)), q, atol=math.pi / 4096)
 
 

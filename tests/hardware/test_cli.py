@@ -24,12 +24,8 @@ CLI = [sys.executable, "-m", "robopfnn"]
 
 @pytest.fixture
 def rig_process() -> Iterator[tuple[subprocess.Popen[str], str]]:
-    proc = subprocess.Popen(
-        [*CLI, "mock-rig", "--robot", "arm"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = subprocess.Popen([*CLI, "mock-rig", "--robot", "arm"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     port = proc.stdout.readline().strip()
     yield proc, port
@@ -39,8 +35,7 @@ def rig_process() -> Iterator[tuple[subprocess.Popen[str], str]]:
 
 
 def test_mock_rig_command_serves_any_client_until_sigterm(
-    rig_process: tuple[subprocess.Popen[str], str], arm_map: ServoMap
-) -> None:
+        rig_process: tuple[subprocess.Popen[str], str], arm_map: ServoMap) -> None:
     proc, port_path = rig_process
     assert port_path.startswith("/dev/")
     port = PortHandler(port_path)
@@ -57,25 +52,19 @@ def test_mock_rig_command_serves_any_client_until_sigterm(
 
 def test_scan_lists_and_checks_servos(rig_process: tuple[subprocess.Popen[str], str]) -> None:
     _, port = rig_process
-    out = subprocess.run(
-        [*CLI, "scan", "--port", port, "--robot", "arm"], capture_output=True, text=True, timeout=60
-    )
+    out = subprocess.run([*CLI, "scan", "--port", port, "--robot", "arm"], capture_output=True,
+                         text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     rows = [line.split() for line in out.stdout.splitlines()[1:8]]
     assert [r[0] for r in rows] == [str(i) for i in range(11, 18)]
     assert rows[0][1] == "XM430-W350" and rows[-1][1] == "XL330-M288"
     assert "all 7 servos of 'arm' match servos.toml" in out.stdout
-    wrong = subprocess.run(
-        [*CLI, "scan", "--port", port, "--baud", "57600"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    wrong = subprocess.run([*CLI, "scan", "--port", port, "--baud", "57600"],
+                           capture_output=True, text=True, timeout=60)
     assert wrong.returncode == 2 and "no servo answered" in wrong.stderr
     assert "--find-baud" in wrong.stderr and "latency timer" in wrong.stderr
-    find = subprocess.run(
-        [*CLI, "scan", "--port", port, "--find-baud"], capture_output=True, text=True, timeout=120
-    )
+    find = subprocess.run([*CLI, "scan", "--port", port, "--find-baud"], capture_output=True,
+                          text=True, timeout=120)
     assert find.returncode == 0, find.stderr
     lines = dict(line.strip().split(" baud: ") for line in find.stdout.splitlines())
     assert lines["1000000"] == "11, 12, 13, 14, 15, 16, 17"
@@ -83,41 +72,21 @@ def test_scan_lists_and_checks_servos(rig_process: tuple[subprocess.Popen[str], 
 
 
 def test_missing_port_says_what_to_check(tmp_path: Path) -> None:
-    out = subprocess.run(
-        [*CLI, "scan", "--port", str(tmp_path / "ttyUSB7")],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    out = subprocess.run([*CLI, "scan", "--port", str(tmp_path / "ttyUSB7")],
+                         capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert "does not exist: is the U2D2/USB adapter plugged in?" in out.stderr
 
 
-def test_calibrate_writes_zero_offsets(
-    rig_process: tuple[subprocess.Popen[str], str], tmp_path: Path
-) -> None:
+def test_calibrate_writes_zero_offsets(rig_process: tuple[subprocess.Popen[str], str],
+                                       tmp_path: Path) -> None:
     _, port = rig_process
     pose = tmp_path / "pose.json"
     pose.write_text(json.dumps({"shoulder_pan": 0.1, "elbow": 0.1}))
     out_toml = tmp_path / "servos.toml"
-    out = subprocess.run(
-        [
-            *CLI,
-            "calibrate",
-            "--robot",
-            "arm",
-            "--port",
-            port,
-            "--pose",
-            str(pose),
-            "--out",
-            str(out_toml),
-            "--yes",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    out = subprocess.run([*CLI, "calibrate", "--robot", "arm", "--port", port, "--pose",
+                          str(pose), "--out", str(out_toml), "--yes"],
+                         capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     new = load_servo_map(out_toml)
     # The rig's servos sit at the old zero offsets (2048); that position now reads 0.1 rad.
@@ -137,22 +106,9 @@ def test_deploy_dry_run_writes_log_plot_summary(arm_map: ServoMap, tmp_path: Pat
     traj = tmp_path / "traj.npz"
     _trajectory(traj, arm_map, 0.5)
     log_path = tmp_path / "run" / "log.csv"
-    out = subprocess.run(
-        [
-            *CLI,
-            "deploy",
-            "--robot",
-            "arm",
-            "--dry-run",
-            "--trajectory",
-            str(traj),
-            "--log",
-            str(log_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    out = subprocess.run([*CLI, "deploy", "--robot", "arm", "--dry-run", "--trajectory",
+                          str(traj), "--log", str(log_path)], capture_output=True, text=True,
+                         timeout=120)
     assert out.returncode == 0, out.stderr
     summary = json.loads(log_path.with_suffix(".json").read_text())
     assert summary["reason"] == "done" and summary["ticks"] == 50
@@ -172,31 +128,16 @@ def _wait_rows(path: Path, rows: int, timeout: float = 60.0) -> None:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["sigterm", "sigkill"])
 def test_deploy_stopped_by_signal_leaves_rig_safe(
-    sig: signal.Signals, arm_map: ServoMap, make_rig: Callable[..., MockRig], tmp_path: Path
-) -> None:
+        sig: signal.Signals, arm_map: ServoMap, make_rig: Callable[..., MockRig],
+        tmp_path: Path) -> None:
     rig = make_rig(arm_map)
     traj = tmp_path / "traj.npz"
     _trajectory(traj, arm_map, 30.0)
     log_path = tmp_path / "log.csv"
-    proc = subprocess.Popen(
-        [
-            *CLI,
-            "deploy",
-            "--robot",
-            "arm",
-            "--port",
-            rig.port_path,
-            "--trajectory",
-            str(traj),
-            "--log",
-            str(log_path),
-            "--latency-ms",
-            "15",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = subprocess.Popen([*CLI, "deploy", "--robot", "arm", "--port", rig.port_path,
+                             "--trajectory", str(traj), "--log", str(log_path),
+                             "--latency-ms", "15"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         _wait_rows(log_path, 30)
         assert [rig.register(i, Reg.TORQUE_ENABLE) for i in arm_map.ids] == [1] * 7
@@ -220,9 +161,8 @@ def test_deploy_stopped_by_signal_leaves_rig_safe(
         assert [rig.position(i) for i in arm_map.ids] == before
 
 
-def test_deploy_goal_feeds_measured_state_back(
-    arm_map: ServoMap, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_deploy_goal_feeds_measured_state_back(arm_map: ServoMap, tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
     """``--goal`` goes through sim.deploy.make_target_source; a stand-in closed-loop source
     (a proportional step toward a joint pose, done when the *measured* pose is there) proves
     the measured servo state reaches it every tick."""
@@ -232,9 +172,8 @@ def test_deploy_goal_feeds_measured_state_back(
     q_goal = np.clip(np.full(7, 0.3), arm_map.lower, arm_map.upper)
     calls: dict[str, object] = {}
 
-    def fake_make(
-        robot: str, goal: np.ndarray, model_path: Path | None, *, obstacles: int, seed: int
-    ) -> Callable[[np.ndarray, np.ndarray], np.ndarray | None]:
+    def fake_make(robot: str, goal: np.ndarray, model_path: Path | None, *, obstacles: int,
+                  seed: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray | None]:
         calls.update(robot=robot, goal=goal.tolist(), obstacles=obstacles, seed=seed)
 
         def source(q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
@@ -246,24 +185,8 @@ def test_deploy_goal_feeds_measured_state_back(
 
     monkeypatch.setattr(sim.deploy, "make_target_source", fake_make)
     log_path = tmp_path / "log.csv"
-    rc = main(
-        [
-            "deploy",
-            "--robot",
-            "arm",
-            "--dry-run",
-            "--goal",
-            "0.2,0.1,0.3",
-            "--obstacles",
-            "2",
-            "--seed",
-            "4",
-            "--log",
-            str(log_path),
-            "--max-seconds",
-            "5",
-        ]
-    )
+    rc = main(["deploy", "--robot", "arm", "--dry-run", "--goal", "0.2,0.1,0.3", "--obstacles",
+               "2", "--seed", "4", "--log", str(log_path), "--max-seconds", "5"])
     assert rc == 0
     assert calls == {"robot": "arm", "goal": [0.2, 0.1, 0.3], "obstacles": 2, "seed": 4}
     lg = load_log(log_path)
@@ -271,24 +194,15 @@ def test_deploy_goal_feeds_measured_state_back(
     np.testing.assert_allclose(lg.q_meas[-1], q_goal, atol=0.01)
 
 
-def test_deploy_without_sim_seam_points_to_trajectory(
-    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_deploy_without_sim_seam_points_to_trajectory(monkeypatch: pytest.MonkeyPatch,
+                                                      tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
     from robopfnn.cli import main
 
     monkeypatch.setitem(sys.modules, "sim.deploy", None)  # import fails
-    rc = main(
-        [
-            "deploy",
-            "--robot",
-            "arm",
-            "--dry-run",
-            "--goal",
-            "0.2,0.1,0.3",
-            "--log",
-            str(tmp_path / "log.csv"),
-        ]
-    )
+    rc = main(["deploy", "--robot", "arm", "--dry-run", "--goal", "0.2,0.1,0.3", "--log",
+               str(tmp_path / "log.csv")])
     assert rc == 2
     assert "make_target_source) is unavailable" in capsys.readouterr().err
 
@@ -299,22 +213,8 @@ def test_deploy_dry_run_with_fault_exits_nonzero(arm_map: ServoMap, tmp_path: Pa
     traj = tmp_path / "traj.npz"
     _trajectory(traj, arm_map, 5.0)
     log_path = tmp_path / "log.csv"
-    rc = main(
-        [
-            "deploy",
-            "--robot",
-            "arm",
-            "--dry-run",
-            "--trajectory",
-            str(traj),
-            "--fault",
-            "silent:13@150",
-            "--log",
-            str(log_path),
-            "--latency-ms",
-            "4",
-        ]
-    )
+    rc = main(["deploy", "--robot", "arm", "--dry-run", "--trajectory", str(traj), "--fault",
+               "silent:13@150", "--log", str(log_path), "--latency-ms", "4"])
     assert rc == 1
     summary = json.loads(log_path.with_suffix(".json").read_text())
     assert summary["reason"] == "not_responding" and "[13]" in summary["message"]

@@ -17,28 +17,15 @@ from robopfnn.errors import ConfigError
 
 # (register, address, size) as given in the e-manual control tables of all three models.
 COMMON = [
-    (Reg.MODEL_NUMBER, 0, 2),
-    (Reg.ID, 7, 1),
-    (Reg.BAUD_RATE, 8, 1),
-    (Reg.RETURN_DELAY_TIME, 9, 1),
-    (Reg.OPERATING_MODE, 11, 1),
-    (Reg.HOMING_OFFSET, 20, 4),
-    (Reg.TEMPERATURE_LIMIT, 31, 1),
-    (Reg.MAX_VOLTAGE_LIMIT, 32, 2),
-    (Reg.MIN_VOLTAGE_LIMIT, 34, 2),
-    (Reg.MAX_POSITION_LIMIT, 48, 4),
-    (Reg.MIN_POSITION_LIMIT, 52, 4),
-    (Reg.SHUTDOWN, 63, 1),
-    (Reg.TORQUE_ENABLE, 64, 1),
-    (Reg.HARDWARE_ERROR_STATUS, 70, 1),
-    (Reg.BUS_WATCHDOG, 98, 1),
-    (Reg.PROFILE_ACCELERATION, 108, 4),
-    (Reg.PROFILE_VELOCITY, 112, 4),
-    (Reg.GOAL_POSITION, 116, 4),
-    (Reg.MOVING, 122, 1),
-    (Reg.PRESENT_VELOCITY, 128, 4),
-    (Reg.PRESENT_POSITION, 132, 4),
-    (Reg.PRESENT_INPUT_VOLTAGE, 144, 2),
+    (Reg.MODEL_NUMBER, 0, 2), (Reg.ID, 7, 1), (Reg.BAUD_RATE, 8, 1),
+    (Reg.RETURN_DELAY_TIME, 9, 1), (Reg.OPERATING_MODE, 11, 1), (Reg.HOMING_OFFSET, 20, 4),
+    (Reg.TEMPERATURE_LIMIT, 31, 1), (Reg.MAX_VOLTAGE_LIMIT, 32, 2),
+    (Reg.MIN_VOLTAGE_LIMIT, 34, 2), (Reg.MAX_POSITION_LIMIT, 48, 4),
+    (Reg.MIN_POSITION_LIMIT, 52, 4), (Reg.SHUTDOWN, 63, 1), (Reg.TORQUE_ENABLE, 64, 1),
+    (Reg.HARDWARE_ERROR_STATUS, 70, 1), (Reg.BUS_WATCHDOG, 98, 1),
+    (Reg.PROFILE_ACCELERATION, 108, 4), (Reg.PROFILE_VELOCITY, 112, 4),
+    (Reg.GOAL_POSITION, 116, 4), (Reg.MOVING, 122, 1), (Reg.PRESENT_VELOCITY, 128, 4),
+    (Reg.PRESENT_POSITION, 132, 4), (Reg.PRESENT_INPUT_VOLTAGE, 144, 2),
     (Reg.PRESENT_TEMPERATURE, 146, 1),
 ]
 
@@ -54,8 +41,7 @@ def test_model_numbers_agree_with_servo_map_specs() -> None:
     # Two tables written independently (control tables here, datasheet specs by the robots
     # engineer) must agree on the model numbers 1200 / 1060 / 1020.
     assert {m: t.model_number for m, t in TABLES.items()} == {
-        m: s.model_number for m, s in SERVO_MODELS.items()
-    }
+        m: s.model_number for m, s in SERVO_MODELS.items()}
     assert model_name(1020) == "XM430-W350" and model_name(7) == "unknown (7)"
 
 
@@ -76,19 +62,10 @@ def test_eeprom_ram_split_and_limits() -> None:
     for t in TABLES.values():
         for r in t.registers.values():
             assert (r.area.value == "EEPROM") == (r.address < 64), r
-    assert [
-        table_for(m)[Reg.TEMPERATURE_LIMIT].initial
-        for m in ("XL330-M288", "XL430-W250", "XM430-W350")
-    ] == [70, 72, 80]
-    assert table_for("XL330-M288").baud_rates == {
-        9600,
-        57600,
-        115200,
-        1_000_000,
-        2_000_000,
-        3_000_000,
-        4_000_000,
-    }
+    assert [table_for(m)[Reg.TEMPERATURE_LIMIT].initial
+            for m in ("XL330-M288", "XL430-W250", "XM430-W350")] == [70, 72, 80]
+    assert table_for("XL330-M288").baud_rates == {9600, 57600, 115200, 1_000_000, 2_000_000,
+                                                   3_000_000, 4_000_000}
 
 
 def test_signed_encoding_round_trip() -> None:
@@ -112,12 +89,10 @@ def test_hardware_never_imports_mujoco_or_torch() -> None:
     import subprocess
     import sys
 
-    code = (
-        "import sys, pkgutil, importlib, hardware\n"
-        "for m in pkgutil.iter_modules(hardware.__path__):\n"
-        "    importlib.import_module('hardware.' + m.name)\n"
-        "bad = sorted(k for k in sys.modules if k.split('.')[0] in "
-        "('mujoco', 'torch', 'sim', 'matplotlib'))\n"
-        "assert not bad, bad\n"
-    )
+    code = ("import sys, pkgutil, importlib, hardware\n"
+            "for m in pkgutil.iter_modules(hardware.__path__):\n"
+            "    importlib.import_module('hardware.' + m.name)\n"
+            "bad = sorted(k for k in sys.modules if k.split('.')[0] in "
+            "('mujoco', 'torch', 'sim', 'matplotlib'))\n"
+            "assert not bad, bad\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

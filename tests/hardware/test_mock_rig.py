@@ -25,10 +25,8 @@ from robopfnn.errors import ConfigError
 
 @pytest.fixture
 def sdk_rig() -> Iterator[tuple[MockRig, PortHandler, PacketHandler]]:
-    rig = MockRig(
-        [MockServoSpec(1, "XM430-W350", 2048), MockServoSpec(2, "XL430-W250", 1000)],
-        MockRigConfig(baudrate=1_000_000, time_constant_s=0.01),
-    )
+    rig = MockRig([MockServoSpec(1, "XM430-W350", 2048), MockServoSpec(2, "XL430-W250", 1000)],
+                  MockRigConfig(baudrate=1_000_000, time_constant_s=0.01))
     rig.start()
     port = PortHandler(rig.port_path)  # the stock SDK port, opened by path
     assert port.openPort() and port.setBaudRate(1_000_000)
@@ -37,7 +35,8 @@ def sdk_rig() -> Iterator[tuple[MockRig, PortHandler, PacketHandler]]:
     rig.close()
 
 
-def test_ping_read_and_model_numbers(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]) -> None:
+def test_ping_read_and_model_numbers(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]
+                                     ) -> None:
     _, port, ph = sdk_rig
     assert ph.ping(port, 1)[:2] == (1020, COMM_SUCCESS)
     assert ph.ping(port, 2)[:2] == (1060, COMM_SUCCESS)
@@ -48,7 +47,8 @@ def test_ping_read_and_model_numbers(sdk_rig: tuple[MockRig, PortHandler, Packet
     assert found == {1: [1020, 52], 2: [1060, 52]}
 
 
-def test_eeprom_locked_while_torque_on(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]) -> None:
+def test_eeprom_locked_while_torque_on(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]
+                                       ) -> None:
     rig, port, ph = sdk_rig
     assert ph.write1ByteTxRx(port, 1, 11, 1) == (COMM_SUCCESS, 0)  # torque off: writable
     assert ph.write1ByteTxRx(port, 1, 11, 3) == (COMM_SUCCESS, 0)
@@ -60,7 +60,8 @@ def test_eeprom_locked_while_torque_on(sdk_rig: tuple[MockRig, PortHandler, Pack
     assert ph.write1ByteTxRx(port, 2, 11, 0)[1] == StatusError.DATA_RANGE  # XL430: no current mode
 
 
-def test_position_limits_and_motion(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]) -> None:
+def test_position_limits_and_motion(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]
+                                    ) -> None:
     _, port, ph = sdk_rig
     assert ph.write4ByteTxRx(port, 1, 48, 3000)[1] == 0
     assert ph.write1ByteTxRx(port, 1, 64, 1)[1] == 0
@@ -74,9 +75,8 @@ def test_position_limits_and_motion(sdk_rig: tuple[MockRig, PortHandler, PacketH
     assert abs(positions[-1] - 2400) <= 2 and positions[0] > 2048
 
 
-def test_bus_watchdog_stops_and_locks_goals(
-    sdk_rig: tuple[MockRig, PortHandler, PacketHandler],
-) -> None:
+def test_bus_watchdog_stops_and_locks_goals(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]
+                                            ) -> None:
     rig, port, ph = sdk_rig
     ph.write1ByteTxRx(port, 1, 64, 1)
     assert ph.write1ByteTxRx(port, 1, 98, 2)[1] == 0  # 40 ms
@@ -116,8 +116,7 @@ def test_bulk_read(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]) -> None:
 
 
 def test_silent_servo_blanks_the_sdk_sync_read(
-    sdk_rig: tuple[MockRig, PortHandler, PacketHandler],
-) -> None:
+        sdk_rig: tuple[MockRig, PortHandler, PacketHandler]) -> None:
     """The failure the bus works around: with servo 1 silent the SDK's GroupSyncRead gets
     nothing usable, not even servo 2's reply."""
     from dynamixel_sdk import GroupSyncRead
@@ -151,9 +150,8 @@ def test_raw_client_without_the_sdk(small_map: Callable[..., ServoMap]) -> None:
         while len(got) < 3 and time.monotonic() < deadline:
             got.extend(parser.feed(ser.read(64)))
         ser.close()
-    assert [
-        (g.id, g.error, int.from_bytes(g.data, "little")) for g in got if isinstance(g, p.Packet)
-    ] == [(1, 0, 2048), (2, 0, 2048), (3, 0, 2048)]
+    assert [(g.id, g.error, int.from_bytes(g.data, "little")) for g in got
+            if isinstance(g, p.Packet)] == [(1, 0, 2048), (2, 0, 2048), (3, 0, 2048)]
 
 
 def test_fault_spec_parsing() -> None:
@@ -166,14 +164,11 @@ def test_fault_spec_parsing() -> None:
         Fault.parse("crc")
 
 
-def test_faults_scheduled_by_packet_count(
-    sdk_rig: tuple[MockRig, PortHandler, PacketHandler],
-) -> None:
+def test_faults_scheduled_by_packet_count(sdk_rig: tuple[MockRig, PortHandler, PacketHandler]
+                                          ) -> None:
     ph = sdk_rig[2]
-    rig2 = MockRig(
-        [MockServoSpec(1, "XL330-M288")],
-        MockRigConfig(faults=(Fault(FaultKind.SILENT, 1, after=3),)),
-    )
+    rig2 = MockRig([MockServoSpec(1, "XL330-M288")],
+                   MockRigConfig(faults=(Fault(FaultKind.SILENT, 1, after=3),)))
     with rig2:
         port2 = PortHandler(rig2.port_path)
         port2.openPort()
@@ -186,9 +181,8 @@ def test_profile_velocity_and_acceleration_shape_the_motion() -> None:
     """Speed never exceeds Profile Velocity and grows no faster than Profile Acceleration."""
     from hardware.mock_rig import VirtualServo
 
-    s = VirtualServo(
-        MockServoSpec(1, "XM430-W350", 1000), baud_code=3, time_constant_s=0.02, now=0.0
-    )
+    s = VirtualServo(MockServoSpec(1, "XM430-W350", 1000), baud_code=3, time_constant_s=0.02,
+                     now=0.0)
     assert s.write(108, (50).to_bytes(4, "little"), 0.0) == 0  # 50 x 214.577 rev/min^2
     assert s.write(112, (100).to_bytes(4, "little"), 0.0) == 0  # 100 x 0.229 rev/min
     assert s.write(64, b"\x01", 0.0) == 0

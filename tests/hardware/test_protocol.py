@@ -25,29 +25,19 @@ EMANUAL_EXAMPLES = [
     (p.status_packet(1, 0, h("A6 00 00 00")), "FF FF FD 00 01 08 00 55 00 A6 00 00 00 8C C0"),
     (p.write_packet(1, 116, h("00 02 00 00")), "FF FF FD 00 01 09 00 03 74 00 00 02 00 00 CA 89"),
     (p.status_packet(1, 0), "FF FF FD 00 01 04 00 55 00 A1 0C"),
-    (
-        p.build_packet(1, p.Instruction.REG_WRITE, h("68 00 C8 00 00 00")),
-        "FF FF FD 00 01 09 00 04 68 00 C8 00 00 00 AE 8E",
-    ),
+    (p.build_packet(1, p.Instruction.REG_WRITE, h("68 00 C8 00 00 00")),
+     "FF FF FD 00 01 09 00 04 68 00 C8 00 00 00 AE 8E"),
     (p.build_packet(1, p.Instruction.ACTION), "FF FF FD 00 01 03 00 05 02 CE"),
     (p.build_packet(1, p.Instruction.FACTORY_RESET, h("01")), "FF FF FD 00 01 04 00 06 01 A1 E6"),
     (p.reboot_packet(1), "FF FF FD 00 01 03 00 08 2F 4E"),
-    (
-        p.build_packet(1, p.Instruction.CLEAR, h("01 44 58 4C 22")),
-        "FF FF FD 00 01 08 00 10 01 44 58 4C 22 B1 DC",
-    ),
+    (p.build_packet(1, p.Instruction.CLEAR, h("01 44 58 4C 22")),
+     "FF FF FD 00 01 08 00 10 01 44 58 4C 22 B1 DC"),
     (p.sync_read_packet(132, 4, [1, 2]), "FF FF FD 00 FE 09 00 82 84 00 04 00 01 02 CE FA"),
     (p.status_packet(2, 0, h("1F 08 00 00")), "FF FF FD 00 02 08 00 55 00 1F 08 00 00 BA BE"),
-    (
-        p.sync_write_packet(
-            116, 4, {1: (150).to_bytes(4, "little"), 2: (170).to_bytes(4, "little")}
-        ),
-        "FF FF FD 00 FE 11 00 83 74 00 04 00 01 96 00 00 00 02 AA 00 00 00 82 87",
-    ),
-    (
-        p.bulk_read_packet([(1, 144, 2), (2, 146, 1)]),
-        "FF FF FD 00 FE 0D 00 92 01 90 00 02 00 02 92 00 01 00 1A 05",
-    ),
+    (p.sync_write_packet(116, 4, {1: (150).to_bytes(4, "little"), 2: (170).to_bytes(4, "little")}),
+     "FF FF FD 00 FE 11 00 83 74 00 04 00 01 96 00 00 00 02 AA 00 00 00 82 87"),
+    (p.bulk_read_packet([(1, 144, 2), (2, 146, 1)]),
+     "FF FF FD 00 FE 0D 00 92 01 90 00 02 00 02 92 00 01 00 1A 05"),
     (p.status_packet(1, 0, h("77 00")), "FF FF FD 00 01 06 00 55 00 77 00 C3 69"),
     (p.status_packet(2, 0, h("24")), "FF FF FD 00 02 05 00 55 00 24 8B A9"),
 ]
@@ -91,9 +81,8 @@ def test_stuffing_round_trip_and_sdk_agreement(body: list[int]) -> None:
     stuffed = p.stuff(data)
     assert p.unstuff(stuffed) == data
     sdk = Protocol2PacketHandler()
-    pkt = [0xFF, 0xFF, 0xFD, 0x00, 1, (len(data) + 2) & 0xFF, (len(data) + 2) >> 8, *data, 0, 0] + [
-        0
-    ] * 64
+    pkt = [0xFF, 0xFF, 0xFD, 0x00, 1, (len(data) + 2) & 0xFF, (len(data) + 2) >> 8,
+           *data, 0, 0] + [0] * 64
     out = sdk.addStuffing(pkt)
     length = out[5] | out[6] << 8
     assert bytes(out[7 : 7 + length - 2]) == stuffed

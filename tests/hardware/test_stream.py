@@ -24,12 +24,8 @@ BusFactory = Callable[..., Bus]
 FloatArray = np.ndarray
 
 
-def run(
-    bus: Bus,
-    source: Callable[[FloatArray, FloatArray], FloatArray | None],
-    path: Path,
-    **kw: object,
-) -> StreamResult:
+def run(bus: Bus, source: Callable[[FloatArray, FloatArray], FloatArray | None], path: Path,
+        **kw: object) -> StreamResult:
     limits = bus.configure()
     kw.setdefault("handle_signals", False)
     return Streamer(bus, StreamConfig(**kw), path, limits).run(source)  # type: ignore[arg-type]
@@ -39,9 +35,8 @@ def torque(rig: MockRig, ids: tuple[int, ...]) -> list[int]:
     return [rig.register(i, Reg.TORQUE_ENABLE) for i in ids]
 
 
-def test_trajectory_streams_and_reads_back(
-    arm_map: ServoMap, make_rig: RigFactory, make_bus: BusFactory, tmp_path: Path
-) -> None:
+def test_trajectory_streams_and_reads_back(arm_map: ServoMap, make_rig: RigFactory,
+                                           make_bus: BusFactory, tmp_path: Path) -> None:
     rig = make_rig(arm_map, time_constant_s=0.02)
     bus = make_bus(rig, arm_map)
     n = len(arm_map.servos)
@@ -50,13 +45,8 @@ def test_trajectory_streams_and_reads_back(
     q = centre + 0.3 * np.sin(2 * np.pi * t[:, None] + np.arange(n))[:, :]
     q[60:] = q[59]  # hold the last pose for 0.4 s so the servos settle
     csv = tmp_path / "traj.csv"
-    np.savetxt(
-        csv,
-        np.column_stack([t, q]),
-        delimiter=",",
-        comments="",
-        header="t_s," + ",".join(arm_map.joint_names),
-    )
+    np.savetxt(csv, np.column_stack([t, q]), delimiter=",", comments="",
+               header="t_s," + ",".join(arm_map.joint_names))
     t_s, q_file = load_trajectory(csv, arm_map.joint_names)
     np.testing.assert_allclose(q_file, q)
     res = run(bus, TrajectorySource(q_file, t_s, 100.0), tmp_path / "log.csv", max_step_rad=0.1)
@@ -73,20 +63,14 @@ def test_trajectory_streams_and_reads_back(
     np.testing.assert_allclose(bus.servo_map.to_rad(ticks), q[-1], atol=2e-3)
 
 
-def test_wild_targets_are_clamped(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory, tmp_path: Path
-) -> None:
+def test_wild_targets_are_clamped(small_map: Callable[..., ServoMap], make_rig: RigFactory,
+                                  make_bus: BusFactory, tmp_path: Path) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m)
     rng = np.random.default_rng(0)
-    res = run(
-        bus,
-        lambda q, dq: rng.uniform(-10, 10, 3),
-        tmp_path / "log.csv",
-        max_ticks=60,
-        max_step_rad=0.04,
-    )
+    res = run(bus, lambda q, dq: rng.uniform(-10, 10, 3), tmp_path / "log.csv", max_ticks=60,
+              max_step_rad=0.04)
     assert res.reason is StopReason.MAX_TICKS and res.ticks == 60
     lg = load_log(tmp_path / "log.csv")
     assert np.all(np.abs(np.diff(lg.q_cmd, axis=0)) <= 0.04 + 1e-9)
@@ -98,32 +82,19 @@ FAULTS = [
     (Fault(FaultKind.SILENT, 2), StopReason.NOT_RESPONDING, r"servo\(s\) \[2\] missed"),
     (Fault(FaultKind.CRC, 2, value=1.0), StopReason.NOT_RESPONDING, r"servo\(s\) \[2\] missed"),
     (Fault(FaultKind.ALERT, 3, value=4), StopReason.HARDWARE_ALERT, "servo 3 .*Overheating"),
-    (
-        Fault(FaultKind.TEMPERATURE, 1, value=77.0),
-        StopReason.OVER_TEMPERATURE,
-        "servo 1 temperature 77 degC is within 5 degC of its limit 80",
-    ),
-    (
-        Fault(FaultKind.VOLTAGE, 2, value=6.1),
-        StopReason.VOLTAGE,
-        r"servo 2 supply voltage 6.1 V is outside \[6.0, 14.0\] V",
-    ),
+    (Fault(FaultKind.TEMPERATURE, 1, value=77.0), StopReason.OVER_TEMPERATURE,
+     "servo 1 temperature 77 degC is within 5 degC of its limit 80"),
+    (Fault(FaultKind.VOLTAGE, 2, value=6.1), StopReason.VOLTAGE,
+     r"servo 2 supply voltage 6.1 V is outside \[6.0, 14.0\] V"),
     (Fault(FaultKind.DISCONNECT), StopReason.DISCONNECTED, "port lost"),
 ]
 
 
-@pytest.mark.parametrize(
-    ("fault", "reason", "match"), FAULTS, ids=[f[0].kind.value for f in FAULTS]
-)
-def test_fault_stops_cleanly(
-    fault: Fault,
-    reason: StopReason,
-    match: str,
-    small_map: Callable[..., ServoMap],
-    make_rig: RigFactory,
-    make_bus: BusFactory,
-    tmp_path: Path,
-) -> None:
+@pytest.mark.parametrize(("fault", "reason", "match"), FAULTS,
+                         ids=[f[0].kind.value for f in FAULTS])
+def test_fault_stops_cleanly(fault: Fault, reason: StopReason, match: str,
+                             small_map: Callable[..., ServoMap], make_rig: RigFactory,
+                             make_bus: BusFactory, tmp_path: Path) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m, latency_ms=4)
@@ -159,8 +130,8 @@ def test_fault_stops_cleanly(
 
 
 def test_delayed_and_occasionally_corrupt_replies_still_stream(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory, tmp_path: Path
-) -> None:
+        small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory,
+        tmp_path: Path) -> None:
     m = small_map()
     rig = make_rig(m, seed=5)
     bus = make_bus(rig, m, latency_ms=8, retries=3)
@@ -174,9 +145,9 @@ def test_delayed_and_occasionally_corrupt_replies_still_stream(
     assert torque(rig, m.ids) == [0, 0, 0]
 
 
-def test_sigint_stops_and_restores_handlers(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory, tmp_path: Path
-) -> None:
+def test_sigint_stops_and_restores_handlers(small_map: Callable[..., ServoMap],
+                                            make_rig: RigFactory, make_bus: BusFactory,
+                                            tmp_path: Path) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m)
@@ -196,8 +167,8 @@ def test_sigint_stops_and_restores_handlers(
 
 
 def test_exception_in_source_turns_torque_off_and_reraises(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory, tmp_path: Path
-) -> None:
+        small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory,
+        tmp_path: Path) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m)
@@ -214,8 +185,8 @@ def test_exception_in_source_turns_torque_off_and_reraises(
 
 
 def test_software_watchdog_turns_torque_off_during_a_hang(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory, tmp_path: Path
-) -> None:
+        small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory,
+        tmp_path: Path) -> None:
     m = small_map()
     rig = make_rig(m)
     bus = make_bus(rig, m, bus_watchdog_s=0.0)  # only the software watchdog this time
@@ -234,9 +205,8 @@ def test_software_watchdog_turns_torque_off_during_a_hang(
     assert seen == [[0, 0, 0]]  # off while the source was still hanging
 
 
-def test_truncated_log_still_loads(
-    small_map: Callable[..., ServoMap], make_rig: RigFactory, make_bus: BusFactory, tmp_path: Path
-) -> None:
+def test_truncated_log_still_loads(small_map: Callable[..., ServoMap], make_rig: RigFactory,
+                                   make_bus: BusFactory, tmp_path: Path) -> None:
     m = small_map()
     rig = make_rig(m)
     res = run(make_bus(rig, m), lambda q, dq: q, tmp_path / "log.csv", max_ticks=12)

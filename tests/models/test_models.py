@@ -60,15 +60,11 @@ def test_everything_referenced_is_named(robot: str) -> None:
         (OBJ.mjOBJ_ACTUATOR, model.nu),
         (OBJ.mjOBJ_SITE, model.nsite),
     ):
-        unnamed = [
-            i for i in range(1 if kind == OBJ.mjOBJ_BODY else 0, count) if not _name(model, kind, i)
-        ]
+        unnamed = [i for i in range(1 if kind == OBJ.mjOBJ_BODY else 0, count)
+                   if not _name(model, kind, i)]
         assert not unnamed, f"{robot}: unnamed {kind.name} ids {unnamed}"
-    unnamed_geoms = [
-        i
-        for i in range(model.ngeom)
-        if model.geom_group[i] != VISUAL_GROUP and not _name(model, OBJ.mjOBJ_GEOM, i)
-    ]
+    unnamed_geoms = [i for i in range(model.ngeom)
+                     if model.geom_group[i] != VISUAL_GROUP and not _name(model, OBJ.mjOBJ_GEOM, i)]
     assert not unnamed_geoms, f"{robot}: unnamed non-visual geoms {unnamed_geoms}"
     info = robot_info(robot)
     assert mujoco.mj_name2id(model, OBJ.mjOBJ_BODY, info.base_body) >= 0
@@ -107,11 +103,8 @@ def test_forcerange_is_stall_torque_of_mapped_servo(robot: str) -> None:
     for entry in smap.servos:
         aid = mujoco.mj_name2id(model, OBJ.mjOBJ_ACTUATOR, entry.joint)
         torque = SERVO_MODELS[entry.model].stall_torque_nm
-        np.testing.assert_allclose(
-            model.actuator_forcerange[aid],
-            [-torque, torque],
-            err_msg=f"{robot}.{entry.joint} ({entry.model})",
-        )
+        np.testing.assert_allclose(model.actuator_forcerange[aid], [-torque, torque],
+                                   err_msg=f"{robot}.{entry.joint} ({entry.model})")
 
 
 def test_servo_classes_consistent(robot: str) -> None:
@@ -124,12 +117,8 @@ def test_servo_classes_consistent(robot: str) -> None:
         aid = mujoco.mj_name2id(model, OBJ.mjOBJ_ACTUATOR, entry.joint)
         dof = model.jnt_dofadr[jid]
         kp = float(model.actuator_gainprm[aid, 0])
-        params = (
-            kp,
-            float(model.dof_damping[dof]),
-            float(model.dof_armature[dof]),
-            float(model.dof_frictionloss[dof]),
-        )
+        params = (kp, float(model.dof_damping[dof]), float(model.dof_armature[dof]),
+                  float(model.dof_frictionloss[dof]))
         per_model.setdefault(entry.model, set()).add(params)
         # Torque saturates at the same position error for every servo (OP3: 4.1 / 21.1 rad).
         assert SERVO_MODELS[entry.model].stall_torque_nm / kp == pytest.approx(4.1 / 21.1, rel=0.01)
@@ -151,21 +140,15 @@ def test_servo_map_matches_actuators(robot: str) -> None:
         lo, hi = model.jnt_range[jid]
         assert lo <= entry.min_rad < entry.max_rad <= hi, entry.joint
         # The bridge clamps where the simulator clamps.
-        np.testing.assert_allclose(
-            [entry.min_rad, entry.max_rad],
-            model.actuator_ctrlrange[aid],
-            atol=1e-6,
-            err_msg=entry.joint,
-        )
+        np.testing.assert_allclose([entry.min_rad, entry.max_rad], model.actuator_ctrlrange[aid],
+                                   atol=1e-6, err_msg=entry.joint)
 
 
 def test_contact_conventions(robot: str) -> None:
     model = load_model(robot)
     floor = mujoco.mj_name2id(model, OBJ.mjOBJ_GEOM, FLOOR_GEOM)
     assert (model.geom_contype[floor], model.geom_conaffinity[floor]) == (
-        OBSTACLE_CONTYPE,
-        OBSTACLE_CONAFFINITY,
-    )
+        OBSTACLE_CONTYPE, OBSTACLE_CONAFFINITY)
     robot_geoms = [i for i in range(model.ngeom) if model.geom_bodyid[i] != 0]
     assert robot_geoms
     for i in robot_geoms:
@@ -206,11 +189,8 @@ def test_obstacle_convention_collides_with_robot_only(robot: str) -> None:
     reset_home(model, data)
     oid = mujoco.mj_name2id(model, OBJ.mjOBJ_GEOM, "obstacle_0")
     floor = mujoco.mj_name2id(model, OBJ.mjOBJ_GEOM, FLOOR_GEOM)
-    partners = {
-        int(c.geom2 if c.geom1 == oid else c.geom1)
-        for c in data.contact[: data.ncon]
-        if oid in (c.geom1, c.geom2)
-    }
+    partners = {int(c.geom2 if c.geom1 == oid else c.geom1)
+                for c in data.contact[: data.ncon] if oid in (c.geom1, c.geom2)}
     if robot == "arm":
         # The arm's base is welded to the world: static-static pairs are never collided, so
         # test the moving links instead by checking the filter bits directly.
@@ -219,10 +199,8 @@ def test_obstacle_convention_collides_with_robot_only(robot: str) -> None:
     else:
         assert partners, f"{robot}: obstacle through the base touches nothing"
     assert floor not in partners
-    assert not (
-        model.geom_contype[oid] & model.geom_conaffinity[floor]
-        or model.geom_contype[floor] & model.geom_conaffinity[oid]
-    )
+    assert not (model.geom_contype[oid] & model.geom_conaffinity[floor]
+                or model.geom_contype[floor] & model.geom_conaffinity[oid])
 
 
 def test_no_self_contact_at_home(robot: str) -> None:
@@ -230,11 +208,8 @@ def test_no_self_contact_at_home(robot: str) -> None:
     data = mujoco.MjData(model)
     reset_home(model, data)
     floor = mujoco.mj_name2id(model, OBJ.mjOBJ_GEOM, FLOOR_GEOM)
-    selfc = [
-        (_name(model, OBJ.mjOBJ_GEOM, c.geom1), _name(model, OBJ.mjOBJ_GEOM, c.geom2))
-        for c in data.contact[: data.ncon]
-        if floor not in (c.geom1, c.geom2)
-    ]
+    selfc = [(_name(model, OBJ.mjOBJ_GEOM, c.geom1), _name(model, OBJ.mjOBJ_GEOM, c.geom2))
+             for c in data.contact[: data.ncon] if floor not in (c.geom1, c.geom2)]
     assert not selfc, f"{robot}: self contacts at home: {selfc}"
 
 
@@ -247,9 +222,8 @@ def test_random_control_noise_is_stable(robot: str) -> None:
     for _ in range(round(2.0 / model.opt.timestep)):
         data.ctrl[:] = rng.uniform(lo, hi)
         mujoco.mj_step(model, data)
-    warnings = {
-        mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number
-    }
+    warnings = {mujoco.mjtWarning(i).name: int(w.number)
+                for i, w in enumerate(data.warning) if w.number}
     assert not warnings, f"{robot}: MuJoCo warnings {warnings}"
     for field in ("qpos", "qvel", "qacc", "act", "ctrl"):
         assert np.all(np.isfinite(getattr(data, field))), field
@@ -394,11 +368,8 @@ def test_biped_balances_on_one_foot() -> None:
         a, b = min(1.0, t), min(1.0, max(0.0, t - 1.5))
         data.ctrl[:] = home + a * (lean - home) + b * (lift - lean)
         mujoco.mj_step(model, data)
-    touching = {
-        int(c.geom2 if c.geom1 == floor else c.geom1)
-        for c in data.contact[: data.ncon]
-        if floor in (c.geom1, c.geom2)
-    }
+    touching = {int(c.geom2 if c.geom1 == floor else c.geom1)
+                for c in data.contact[: data.ncon] if floor in (c.geom1, c.geom2)}
     assert touching == {mujoco.mj_name2id(model, OBJ.mjOBJ_GEOM, "left_foot")}
     assert right not in touching
     assert data.body("torso").xmat.reshape(3, 3)[2, 2] > math.cos(math.radians(10))

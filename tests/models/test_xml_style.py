@@ -112,33 +112,20 @@ def test_checker_accepts_good_snippet() -> None:
 @pytest.mark.parametrize(
     ("bad", "message"),
     [
-        (
-            GOOD.replace('    <body name="b">', '   <body name="b">'),
-            "line 9: indented 3, expected 4",
-        ),
-        (
-            GOOD.replace('      <geom group="2"/>', '    <geom group="2"/>'),
-            "line 5: indented 4, expected 6",
-        ),
-        (
-            GOOD.replace('        pos="0 0 1"/>', '      pos="0 0 1"/>'),
-            "line 11: continuation indented 6, expected 8",
-        ),
+        (GOOD.replace('    <body name="b">', '   <body name="b">'),
+         "line 9: indented 3, expected 4"),
+        (GOOD.replace('      <geom group="2"/>', '    <geom group="2"/>'),
+         "line 5: indented 4, expected 6"),
+        (GOOD.replace('        pos="0 0 1"/>', '      pos="0 0 1"/>'),
+         "line 11: continuation indented 6, expected 8"),
         (GOOD.replace("  <compiler", "\t<compiler"), "line 2: tab in indentation"),
-        (
-            GOOD.replace('<compiler angle="radian"/>', '<compiler angle="radian"/> '),
-            "line 2: trailing whitespace",
-        ),
-        (
-            GOOD.replace('  <compiler angle="radian"/>\n', "").replace(
-                "  <actuator>", '  <compiler angle="radian"/>\n  <actuator>'
-            ),
-            "<compiler> after <worldbody>",
-        ),
-        (
-            GOOD.replace("  <worldbody>", "  <keyframe/>\n  <worldbody>"),
-            "<worldbody> after <keyframe>",
-        ),
+        (GOOD.replace('<compiler angle="radian"/>', '<compiler angle="radian"/> '),
+         "line 2: trailing whitespace"),
+        (GOOD.replace('  <compiler angle="radian"/>\n', "").replace(
+            "  <actuator>", '  <compiler angle="radian"/>\n  <actuator>'),
+         "<compiler> after <worldbody>"),
+        (GOOD.replace("  <worldbody>", "  <keyframe/>\n  <worldbody>"),
+         "<worldbody> after <keyframe>"),
         (GOOD.replace("    </body>\n", ""), "not well-formed XML"),
     ],
 )
