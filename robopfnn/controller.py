@@ -65,6 +65,9 @@ class ArmFeatureConfig:
         guide: Where the desired future trajectory comes from: ``"straight"`` (the straight
             path to the goal) or ``"field"`` (an obstacle-aware route passed in by the caller).
         link_points: Whether the input has the per-link nearest points (``obst_point``).
+        link_jacobian: Whether the input has, per link, the gradient of its obstacle distance
+            with respect to the joints (``obst_jac``, ``n_links x n_joints``): which joint
+            motions open or close each gap.
         goal_posture: Whether the input has the gap to a collision-free goal posture
             (``goal_posture``: that posture minus the measured joint angles), set per reach
             with :meth:`ArmInputBuilder.set_goal_posture`.
@@ -76,6 +79,7 @@ class ArmFeatureConfig:
     guide: Literal["straight", "field"] = "straight"
     link_points: bool = False
     goal_posture: bool = False
+    link_jacobian: bool = False
 
     @property
     def future_group(self) -> str:
@@ -96,6 +100,7 @@ def feature_config_for(layout: Layout) -> ArmFeatureConfig:
         guide=guide,
         link_points="obst_point" in layout.names,
         goal_posture="goal_posture" in layout.names,
+        link_jacobian="obst_jac" in layout.names,
     )
 
 
@@ -125,6 +130,9 @@ class ArmObservation:
         obst_dir: ``(L, 3)`` unit direction to it per link, base frame.
         obst_point: ``(L, 3)`` the link's point nearest to it, base frame [m] (needed by
             models with ``link_points``; None where the caller does not measure it).
+        obst_jac: ``(L, n)`` per link, the gradient of its distance with respect to the joint
+            angles [m/rad] (zero rows for links out of feature range; needed by models with
+            ``link_jacobian``).
     """
 
     q: np.ndarray
@@ -134,6 +142,7 @@ class ArmObservation:
     obst_dist: np.ndarray
     obst_dir: np.ndarray
     obst_point: np.ndarray | None = None
+    obst_jac: np.ndarray | None = None
 
 
 def arm_input_layout(n_joints: int, n_links: int, cfg: ArmFeatureConfig | None = None) -> Layout:
@@ -154,6 +163,8 @@ def arm_input_layout(n_joints: int, n_links: int, cfg: ArmFeatureConfig | None =
         groups.append(("obst_point", 3 * n_links))
     if cfg.goal_posture:
         groups.append(("goal_posture", n_joints))
+    if cfg.link_jacobian:
+        groups.append(("obst_jac", n_links * n_joints))
     return Layout.of(*groups)
 
 
@@ -293,6 +304,13 @@ class ArmInputBuilder:
                     "this model takes a goal posture (goal_posture); call set_goal_posture first"
                 )
             x[sl["goal_posture"]] = self._goal_q - obs.q
+        if c.link_jacobian:
+            if obs.obst_jac is None:
+                raise ConfigError(
+                    "this model takes the links' distance gradients (obst_jac); the observation "
+                    "has none"
+                )
+            x[sl["obst_jac"]] = obs.obst_jac.ravel()
         return x
 
 

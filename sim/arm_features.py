@@ -143,6 +143,41 @@ def link_obstacle_geometry(
     return dist, direc, point
 
 
+def link_distance_jacobian(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    spec: ArmFeatureSpec,
+    geometry: tuple[np.ndarray, np.ndarray, np.ndarray],
+    dofs: np.ndarray | None = None,
+    within: float | None = None,
+) -> np.ndarray:
+    """Per link, how its obstacle distance changes with the joints: ``(L, len(dofs))``.
+
+    Row ``i`` is ``-n_i^T J_p(p_i)`` (``p_i`` the link's nearest point, ``n_i`` the unit vector
+    from it to the obstacle, ``J_p`` the positional Jacobian of the link's body at that point),
+    so ``row @ dq`` is the rate at which the distance grows. Rows of links at least ``within``
+    (default ``spec.distmax``) from every obstacle are zero. Needs ``data`` after kinematics
+    (runs ``mj_comPos`` on it).
+
+    Args:
+        geometry: :func:`link_obstacle_geometry`'s result for this ``data``.
+        dofs: Dof indices of the columns (default all ``model.nv``).
+    """
+    dist, direc, point = geometry
+    cols = np.arange(model.nv) if dofs is None else np.asarray(dofs)
+    limit = spec.distmax if within is None else within
+    jac = np.zeros((spec.n_links, len(cols)))
+    pos, rot = base_frame(data, spec)
+    jacp = np.zeros((3, model.nv))
+    near = np.flatnonzero(dist < limit)
+    if len(near):
+        mujoco.mj_comPos(model, data)  # mj_jac reads cdof, which kinematics alone leaves stale
+    for i in near:
+        mujoco.mj_jac(model, data, jacp, None, pos + rot @ point[i], spec.link_bodies[i])
+        jac[i] = -(rot @ direc[i]) @ jacp[:, cols]
+    return jac
+
+
 def ee_position(data: mujoco.MjData, spec: ArmFeatureSpec) -> np.ndarray:
     """End-effector position in the base frame, ``(3,)`` [m]."""
     pos, rot = base_frame(data, spec)

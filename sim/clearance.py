@@ -21,7 +21,12 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
-from sim.arm_features import ArmFeatureSpec, arm_feature_spec, base_frame, link_obstacle_geometry
+from sim.arm_features import (
+    ArmFeatureSpec,
+    arm_feature_spec,
+    link_distance_jacobian,
+    link_obstacle_geometry,
+)
 
 
 class ClearanceTask(mink.Task):
@@ -47,19 +52,12 @@ class ClearanceTask(mink.Task):
         self.spec: ArmFeatureSpec = arm_feature_spec(model, distance)
         super().__init__(cost=np.full(self.spec.n_links, float(cost)), gain=gain)
         self.distance = float(distance)
-        self._jacp = np.zeros((3, model.nv))
 
     def _geometry(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
         m, d = configuration.model, configuration.data
-        dist, direc, point = link_obstacle_geometry(m, d, self.spec)
-        pos, rot = base_frame(d, self.spec)
-        jac = np.zeros((self.spec.n_links, m.nv))
-        for i in np.flatnonzero(dist < self.distance):
-            p_world = pos + rot @ point[i]
-            n_world = rot @ direc[i]
-            mujoco.mj_jac(m, d, self._jacp, None, p_world, self.spec.link_bodies[i])
-            jac[i] = -n_world @ self._jacp
-        return np.minimum(0.0, dist - self.distance), jac
+        geometry = link_obstacle_geometry(m, d, self.spec)
+        jac = link_distance_jacobian(m, d, self.spec, geometry, within=self.distance)
+        return np.minimum(0.0, geometry[0] - self.distance), jac
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Per link ``min(0, d - distance)`` [m]."""

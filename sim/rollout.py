@@ -115,7 +115,8 @@ def observe_data(
     dof_adr: np.ndarray,
 ) -> ArmObservation:
     """Observation from ``d`` after kinematics (a simulator's data or a kinematic copy)."""
-    dist, direc, point = feats.link_obstacle_geometry(m, d, spec)
+    geometry = feats.link_obstacle_geometry(m, d, spec)
+    dist, direc, point = geometry
     return ArmObservation(
         q=d.qpos[qpos_adr].copy(),
         dq=d.qvel[dof_adr].copy(),
@@ -124,6 +125,7 @@ def observe_data(
         obst_dist=dist,
         obst_dir=direc,
         obst_point=point,
+        obst_jac=feats.link_distance_jacobian(m, d, spec, geometry, dof_adr),
     )
 
 

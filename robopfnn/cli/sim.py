@@ -61,6 +61,12 @@ def register(sub: Any) -> None:
         "limit (0 = hard limit only) [sim.expert.ExpertConfig's default]",
     )
     p.add_argument(
+        "--link-jacobian",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="add each link's obstacle-distance gradient in joint space to the PFNN input [off]",
+    )
+    p.add_argument(
         "--goal-posture",
         action=argparse.BooleanOptionalAction,
         default=False,
@@ -135,7 +141,10 @@ def _datagen(args: argparse.Namespace) -> int:
         handover_model=None if args.handover_model is None else str(args.handover_model),
         handover_clearance_m=args.handover_clearance,
         features=ArmFeatureConfig(
-            guide="field", link_points=args.link_points, goal_posture=args.goal_posture
+            guide="field",
+            link_points=args.link_points,
+            goal_posture=args.goal_posture,
+            link_jacobian=args.link_jacobian,
         ),
         expert=ExpertConfig(**expert_kw),
     )

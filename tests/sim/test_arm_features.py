@@ -142,3 +142,33 @@ def test_observation_reads_measured_state() -> None:
     assert obs.obst_dir.shape == (2, 3)
     assert obs.obst_point is not None
     np.testing.assert_allclose(obs.obst_point[0], [0.2, 0.0, 0.0], atol=1e-6)
+
+
+def test_link_distance_jacobian_matches_finite_differences() -> None:
+    import mujoco
+
+    from sim.arm_features import arm_feature_spec, link_distance_jacobian, link_obstacle_geometry
+    from sim.scenes import compile_scene, scene_from_seed
+
+    model = compile_scene(scene_from_seed("arm", 1_000_004))
+    data = mujoco.MjData(model)
+    spec = arm_feature_spec(model)
+    jnt = model.actuator_trnid[:, 0]
+    adr, dofs = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
+    data.qpos[adr] = [0.3, 0.6, 0.9, 0.2, 0.8, 0.1, 0.3]  # leaning over the obstacles
+    mujoco.mj_kinematics(model, data)
+    geometry = link_obstacle_geometry(model, data, spec)
+    near = geometry[0] < spec.distmax
+    assert near.sum() >= 3
+    jac = link_distance_jacobian(model, data, spec, geometry, dofs)
+    assert jac.shape == (spec.n_links, len(jnt)) and np.all(jac[~near] == 0)
+    h = 1e-5
+    fd = np.zeros_like(jac)
+    q0 = data.qpos.copy()
+    for k, a in enumerate(adr):
+        for sign in (1, -1):
+            data.qpos[:] = q0
+            data.qpos[a] += sign * h
+            mujoco.mj_kinematics(model, data)
+            fd[:, k] += sign * link_obstacle_geometry(model, data, spec)[0] / (2 * h)
+    np.testing.assert_allclose(jac[near], fd[near], atol=2e-3)

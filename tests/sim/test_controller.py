@@ -76,6 +76,20 @@ def test_goal_posture_group_holds_the_gap_to_the_goal_posture() -> None:
     np.testing.assert_allclose(b.build(obs)[lay.slices()["goal_posture"]], [0.4, 0.7])
 
 
+def test_link_jacobian_group_carries_the_distance_gradients() -> None:
+    cfg = ArmFeatureConfig(guide="straight", link_jacobian=True)
+    lay = arm_input_layout(2, 3, cfg)
+    assert lay.names[-1] == "obst_jac" and lay.size == arm_input_layout(2, 3).size + 6
+    assert feature_config_for(lay) == cfg
+    b = ArmInputBuilder(2, 3, 0.04, cfg)
+    obs = _obs(np.zeros(2), np.array([0.1, 0.0, 0.0]), np.array([0.3, 0.0, 0.3]))
+    with pytest.raises(ConfigError, match="obst_jac"):
+        b.build(obs)
+    jac = np.arange(6.0).reshape(3, 2)
+    x = b.build(dataclasses.replace(obs, obst_jac=jac))
+    np.testing.assert_array_equal(x[lay.slices()["obst_jac"]], jac.ravel())
+
+
 def test_arc_direction_straight_at_same_azimuth_and_around_the_base_otherwise() -> None:
     d, n = arc_direction(np.array([0.2, 0.0, 0.1]), np.array([0.3, 0.0, 0.2]))
     np.testing.assert_allclose(d, np.array([1.0, 0.0, 1.0]) / np.sqrt(2))
