@@ -229,7 +229,14 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
                 ctrl, policy.expert, first, cfg.handover_clearance_m, cfg.handover_steps[0]
             )
         res = run_episode(
-            scene, policy, rcfg, model=model, action_noise=cfg.action_noise, rng=rng, record=True
+            scene,
+            policy,
+            rcfg,
+            model=model,
+            action_noise=cfg.action_noise,
+            rng=rng,
+            record=True,
+            link_jacobian=cfg.features.link_jacobian,
         )
         if isinstance(policy, HandoverPolicy):
             first = policy.switch_step

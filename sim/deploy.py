@@ -46,6 +46,8 @@ class PFNNTargetSource:
         self.data = mujoco.MjData(model)
         mujoco.mj_forward(model, self.data)
         self.controller = controller
+        builder = getattr(controller, "builder", None)
+        self._jac = bool(builder is not None and builder.cfg.link_jacobian)
         self.tolerance_m = tolerance_m
         self.spec = feats.arm_feature_spec(model, distmax)
         jnt = model.actuator_trnid[:, 0]
@@ -64,7 +66,7 @@ class PFNNTargetSource:
         self.data.qpos[self.qpos_adr] = q
         self.data.qvel[self.dof_adr] = dq
         mujoco.mj_kinematics(self.model, self.data)
-        obs = observe_data(self.model, self.data, self.spec, self.qpos_adr, self.dof_adr)
+        obs = observe_data(self.model, self.data, self.spec, self.qpos_adr, self.dof_adr, self._jac)
         if float(np.linalg.norm(obs.goal_offset)) < self.tolerance_m:
             return None
         if not self._started:

@@ -102,9 +102,9 @@ class EpisodeResult:
         }
 
 
-def observe(env: Env, spec: feats.ArmFeatureSpec) -> ArmObservation:
+def observe(env: Env, spec: feats.ArmFeatureSpec, link_jacobian: bool = False) -> ArmObservation:
     """Observation from the environment's current (measured) state."""
-    return observe_data(env.model, env.data, spec, env.qpos_adr, env.dof_adr)
+    return observe_data(env.model, env.data, spec, env.qpos_adr, env.dof_adr, link_jacobian)
 
 
 def observe_data(
@@ -113,8 +113,10 @@ def observe_data(
     spec: feats.ArmFeatureSpec,
     qpos_adr: np.ndarray,
     dof_adr: np.ndarray,
+    link_jacobian: bool = False,
 ) -> ArmObservation:
-    """Observation from ``d`` after kinematics (a simulator's data or a kinematic copy)."""
+    """Observation from ``d`` after kinematics (a simulator's data or a kinematic copy);
+    ``link_jacobian``: also the links' distance gradients (``obst_jac``, about 50 us more)."""
     geometry = feats.link_obstacle_geometry(m, d, spec)
     dist, direc, point = geometry
     return ArmObservation(
@@ -125,7 +127,9 @@ def observe_data(
         obst_dist=dist,
         obst_dir=direc,
         obst_point=point,
-        obst_jac=feats.link_distance_jacobian(m, d, spec, geometry, dof_adr),
+        obst_jac=feats.link_distance_jacobian(m, d, spec, geometry, dof_adr)
+        if link_jacobian
+        else None,
     )
 
 
@@ -143,6 +147,7 @@ def run_episode(
     rng: np.random.Generator | None = None,
     record: bool = False,
     on_frame: FrameHook | None = None,
+    link_jacobian: bool | None = None,
 ) -> EpisodeResult:
     """Run ``policy`` on ``scene`` until the goal is reached or time runs out.
 
@@ -157,6 +162,8 @@ def run_episode(
         rng: Source of the action noise; required when ``action_noise > 0``.
         record: Keep observations, targets and errors of every step.
         on_frame: Called after reset and after each control step (rendering).
+        link_jacobian: Whether observations carry ``obst_jac``; default: if the policy says
+            it needs them (its ``link_jacobian`` attribute, as :class:`PFNNPolicy` has).
     """
     cfg = config or RolloutConfig()
     model = model if model is not None else compile_scene(scene, factory)
@@ -167,7 +174,8 @@ def run_episode(
         on_frame(model, env.data)
     goal = np.asarray(scene.goal)
     n_steps = round(cfg.max_time_s / cfg.control_period_s)
-    obs = observe(env, spec)
+    jac = bool(getattr(policy, "link_jacobian", False)) if link_jacobian is None else link_jacobian
+    obs = observe(env, spec, jac)
     policy.reset(obs)
     min_clear = feats.min_clearance(obs.obst_dist)
     collisions = floor = selfc = 0
@@ -199,7 +207,7 @@ def run_episode(
             contact.append(c.obstacle > 0)
         floor += c.floor > 0
         selfc += c.self_ > 0
-        obs = observe(env, spec)
+        obs = observe(env, spec, jac)
         min_clear = min(min_clear, feats.min_clearance(obs.obst_dist))
         err = float(np.linalg.norm(env.data.site_xpos[spec.ee_site] - goal))
         min_err = min(min_err, err)
@@ -245,6 +253,8 @@ class PFNNPolicy:
 
     def __init__(self, controller: Any) -> None:
         self.controller = controller
+        builder = getattr(controller, "builder", None)
+        self.link_jacobian = bool(builder is not None and builder.cfg.link_jacobian)
 
     def reset(self, obs: ArmObservation) -> None:
         self.controller.reset()

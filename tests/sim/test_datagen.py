@@ -160,6 +160,22 @@ def test_episode_rows_carry_the_scenes_goal_posture() -> None:
     np.testing.assert_allclose(gap, np.tile(scene.q_goal, (len(gap), 1)), atol=1e-5)
 
 
+def test_link_jacobian_rows_hold_the_distance_gradients() -> None:
+    from robopfnn.controller import ArmFeatureConfig
+    from sim.datagen import run_datagen_episode
+
+    feats = ArmFeatureConfig(guide="field", link_jacobian=True)
+    out = run_datagen_episode(3, DatagenConfig(episodes=1, seed=3, features=feats))
+    assert out.ok and out.X is not None
+    lay = arm_input_layout(7, 7, feats)
+    assert lay.size == out.X.shape[1]
+    jac = out.X[:, lay.slices()["obst_jac"]].reshape(len(out.X), 7, 7)
+    dist = out.X[:, lay.slices()["obst_dist"]]
+    # rows are zero exactly for links out of the feature range, and bounded by the arm's reach
+    np.testing.assert_array_equal(np.abs(jac).sum(axis=2) == 0, dist >= 0.25)
+    assert 0 < np.abs(jac).max() < 0.5
+
+
 def test_the_experts_tuning_reaches_the_episodes() -> None:
     from sim.datagen import run_datagen_episode
     from sim.expert import ExpertConfig
