@@ -44,6 +44,7 @@ def run(model_path: Path | None, episodes: int, seed: int, mode: str) -> dict[st
         spec = feats.arm_feature_spec(model, 0.25)
         ctrl = load_arm_controller(model, model_path, mode=mode)
         inner = ctrl.builder.future_fn
+        jac = ctrl.builder.cfg.link_jacobian  # distance gradients, where the model takes them
 
         def timed(*args: object, inner: object = inner) -> np.ndarray:
             a = time.perf_counter()
@@ -56,14 +57,14 @@ def run(model_path: Path | None, episodes: int, seed: int, mode: str) -> dict[st
         ctrl.reset()
         goal = np.asarray(scene.goal)
         t_ep0 = time.perf_counter()
-        obs = observe(env, spec)
+        obs = observe(env, spec, jac)
         for _ in range(250):
             a = time.perf_counter()
             q_t = ctrl.step(obs)
             b = time.perf_counter()
             env.step(q_t)
             c = time.perf_counter()
-            obs = observe(env, spec)
+            obs = observe(env, spec, jac)
             d = time.perf_counter()
             t_pfnn += b - a
             t_phys += c - b
