@@ -292,12 +292,7 @@ class ArmInputBuilder:
         x[sl["obst_dist"]] = obs.obst_dist
         x[sl["obst_dir"]] = obs.obst_dir.ravel()
         if c.link_points:
-            if obs.obst_point is None:
-                raise ConfigError(
-                    "this model takes the links' nearest points (obst_point); the observation "
-                    "has none"
-                )
-            x[sl["obst_point"]] = obs.obst_point.ravel()
+            x[sl["obst_point"]] = _measured(obs.obst_point, "obst_point", "nearest points")
         if c.goal_posture:
             if self._goal_q is None:
                 raise ConfigError(
@@ -305,13 +300,15 @@ class ArmInputBuilder:
                 )
             x[sl["goal_posture"]] = self._goal_q - obs.q
         if c.link_jacobian:
-            if obs.obst_jac is None:
-                raise ConfigError(
-                    "this model takes the links' distance gradients (obst_jac); the observation "
-                    "has none"
-                )
-            x[sl["obst_jac"]] = obs.obst_jac.ravel()
+            x[sl["obst_jac"]] = _measured(obs.obst_jac, "obst_jac", "distance gradients")
         return x
+
+
+def _measured(value: np.ndarray | None, group: str, what: str) -> np.ndarray:
+    """An optional observation field that the model's input needs, flattened."""
+    if value is None:
+        raise ConfigError(f"this model takes the links' {what} ({group}); the observation has none")
+    return np.asarray(value).ravel()
 
 
 class Network(Protocol):
