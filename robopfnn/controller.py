@@ -26,6 +26,11 @@ Input vector (``arm_input_layout``), all positions in the robot base frame [m]:
 - ``obst_point`` (models built with ``link_points``): per link, the link's point nearest to
   that obstacle. Distance and direction alone do not say *where* along a long link (upper arm,
   forearm) the obstacle is, and so not which joints move that part of the link away from it.
+- ``obst_jac`` (models built with ``link_jacobian``, the shipped one since session 5): per
+  link, the gradient of that distance with respect to the joint angles [m/rad]: which joint
+  motions open or close each gap (zero rows for links out of feature range);
+- ``goal_posture`` (models built with ``goal_posture``): a collision-free joint posture at the
+  goal minus the measured angles [rad] (set per reach, :meth:`ArmInputBuilder.set_goal_posture`).
 
 Output vector (``arm_output_layout``): ``dq_target`` (joint target minus measured angle [rad],
 a small increment) and ``phase_delta`` (phase increment per control step [rad]).
