@@ -44,7 +44,7 @@ def run(model_path: Path | None, episodes: int, seed: int, mode: str) -> dict[st
         spec = feats.arm_feature_spec(model, 0.25)
         ctrl = load_arm_controller(model, model_path, mode=mode)
         inner = ctrl.builder.future_fn
-        jac = ctrl.builder.cfg.link_jacobian  # distance gradients, where the model takes them
+        jac = ctrl.link_jacobian  # distance gradients, where the model takes them
 
         def timed(*args: object, inner: object = inner) -> np.ndarray:
             a = time.perf_counter()

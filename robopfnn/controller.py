@@ -368,6 +368,11 @@ class ArmPFNNController:
         self._dp = osl["phase_delta"]
         self.phase = 0.0
 
+    @property
+    def link_jacobian(self) -> bool:
+        """Whether its observations must carry the links' distance gradients (``obst_jac``)."""
+        return self.builder.cfg.link_jacobian
+
     def reset(self) -> None:
         """Start a new reach: phase 0, empty history."""
         self.builder.reset()

@@ -46,8 +46,7 @@ class PFNNTargetSource:
         self.data = mujoco.MjData(model)
         mujoco.mj_forward(model, self.data)
         self.controller = controller
-        builder = getattr(controller, "builder", None)
-        self._jac = bool(builder is not None and builder.cfg.link_jacobian)
+        self._jac = bool(getattr(controller, "link_jacobian", False))
         self.tolerance_m = tolerance_m
         self.spec = feats.arm_feature_spec(model, distmax)
         jnt = model.actuator_trnid[:, 0]

@@ -12,9 +12,9 @@ from robopfnn.errors import ConfigError
 from robopfnn.modelfile import load_model
 from robopfnn.models import default_model_path
 from robopfnn.runtime import PFNNRuntime
-from sim.arm_features import arm_feature_spec
+from sim.arm_features import arm_feature_spec, goal_world
 from sim.guide import GuideField
-from sim.robot import GOAL_SITE, actuated_joint_names, reset_home
+from sim.robot import actuated_joint_names
 
 
 def load_arm_controller(
@@ -76,12 +76,8 @@ def goal_witness(model: mujoco.MjModel) -> np.ndarray:
     from sim.expert import solve_position_ik
 
     data = mujoco.MjData(model)
-    reset_home(model, data)
-    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, GOAL_SITE)
-    if site < 0:
-        raise ConfigError(f"the scene has no {GOAL_SITE!r} site")
-    q0 = data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]].copy()
-    q = solve_position_ik(model, data.site_xpos[site].copy(), q0)
+    mujoco.mj_kinematics(model, data)
+    q = solve_position_ik(model, goal_world(data, arm_feature_spec(model)))  # from home
     if q is None:
         raise ConfigError("no joint posture reaches the goal (the PFNN needs one)")
     return np.asarray(q, dtype=float)

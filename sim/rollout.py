@@ -253,8 +253,7 @@ class PFNNPolicy:
 
     def __init__(self, controller: Any) -> None:
         self.controller = controller
-        builder = getattr(controller, "builder", None)
-        self.link_jacobian = bool(builder is not None and builder.cfg.link_jacobian)
+        self.link_jacobian = bool(getattr(controller, "link_jacobian", False))
 
     def reset(self, obs: ArmObservation) -> None:
         self.controller.reset()
