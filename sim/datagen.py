@@ -72,6 +72,10 @@ class DatagenConfig:
             end of ``handover_steps``) where a link comes closer than this to an obstacle:
             the aggregated data then concentrates on the states where the PFNN is about to
             touch, which is where it fails (0 = random step only).
+        aggregation: How ``handover_model`` is used: ``"handover"`` (the PFNN, then the
+            expert's recovery, which is recorded) or ``"relabel"`` (DAgger proper: the PFNN
+            drives the whole episode and every state it visits is labelled with the target the
+            expert would command from there; rows end a few steps after a first contact).
     """
 
     robot: str = "arm"
@@ -87,6 +91,7 @@ class DatagenConfig:
     handover_model: str | None = None
     handover_steps: tuple[int, int] = (5, 150)
     handover_clearance_m: float = 0.0
+    aggregation: str = "handover"
     expert: ExpertConfig = field(default_factory=ExpertConfig)
 
     def __post_init__(self) -> None:
@@ -103,6 +108,12 @@ class DatagenConfig:
             )
         if not self.handover_clearance_m >= 0.0:
             raise ConfigError(f"handover_clearance_m must be >= 0, got {self.handover_clearance_m}")
+        if self.aggregation not in ("handover", "relabel"):
+            raise ConfigError(
+                f"aggregation must be 'handover' or 'relabel', got {self.aggregation!r}"
+            )
+        if self.aggregation == "relabel" and self.handover_model is None:
+            raise ConfigError("aggregation 'relabel' needs a handover_model (the PFNN that drives)")
         if self.backend not in ("process", "ray"):
             raise ConfigError(f"backend must be 'process' or 'ray', got {self.backend!r}")
 
@@ -128,10 +139,15 @@ def episode_rows(
     features: ArmFeatureConfig,
     future_fn: FutureFn | None = None,
     goal_posture: np.ndarray | None = None,
+    commanded: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PFNN rows ``(X, Y, P)`` of one demonstration (the same builder the controller runs;
     ``future_fn`` as in :class:`robopfnn.controller.ArmInputBuilder`; ``goal_posture`` the
-    scene's goal witness, for features with ``goal_posture``)."""
+    scene's goal witness, for features with ``goal_posture``).
+
+    ``targets`` are the labels; ``commanded``, where it differs (relabelled PFNN runs), what
+    the arm was actually commanded each step, which the next input's ``last_target`` holds.
+    """
     n = len(observations[0].q)
     builder = ArmInputBuilder(n, n_links, control_period_s, features, future_fn)
     if goal_posture is not None:
@@ -139,9 +155,10 @@ def episode_rows(
     T = len(observations)
     X = np.zeros((T, builder.layout.size), np.float32)
     Y = np.zeros((T, arm_output_layout(n).size), np.float32)
+    sent = targets if commanded is None else commanded
     for i, (obs, tgt) in enumerate(zip(observations, targets, strict=True)):
         X[i] = builder.build(obs)
-        builder.set_last_target(tgt)
+        builder.set_last_target(sent[i])
         Y[i, :n] = tgt - obs.q
         Y[i, n] = TWO_PI / T
     P = (TWO_PI * np.arange(T) / T).astype(np.float32)
@@ -200,6 +217,72 @@ class HandoverPolicy:
         return np.asarray(self.expert.step(obs.q))
 
 
+class RelabelPolicy:
+    """The PFNN drives; every step the expert says what it would command from there (DAgger).
+
+    Each step the expert is restarted from the measured state, the PFNN's previous command
+    and the end effector's speed (as at a handover) and takes one step: its target is the
+    label (``labels``); the PFNN's target is executed (``commanded``). ``phases`` and
+    ``phase_deltas`` are the PFNN's own phase before each step and its increment.
+    """
+
+    def __init__(self, controller: Any, expert: Any) -> None:
+        self.controller = controller
+        self.expert = expert
+        self.labels: list[np.ndarray] = []
+        self.commanded: list[np.ndarray] = []
+        self.phases: list[float] = []
+        self.phase_deltas: list[float] = []
+
+    def reset(self, obs: Any) -> None:
+        self.controller.reset()
+        self.labels, self.commanded, self.phases, self.phase_deltas = [], [], [], []
+        self._last_target: np.ndarray | None = None
+        self._prev_ee = np.asarray(obs.ee_pos, dtype=float).copy()
+
+    def act(self, obs: Any) -> np.ndarray:
+        ee = np.asarray(obs.ee_pos, dtype=float)
+        speed = float(np.linalg.norm(ee - self._prev_ee)) / self.expert.dt
+        self._prev_ee = ee.copy()
+        self.expert.reset(obs.q, self._last_target, min(speed, self.expert.cfg.max_speed))
+        self.labels.append(np.asarray(self.expert.step(obs.q), dtype=float))
+        p0 = float(self.controller.phase)
+        q_t = np.asarray(self.controller.step(obs), dtype=float)
+        self.phases.append(p0)
+        self.phase_deltas.append(float((self.controller.phase - p0) % TWO_PI))
+        self.commanded.append(q_t)
+        self._last_target = q_t
+        return q_t
+
+
+RELABEL_STEPS_AFTER_CONTACT = 5
+"""Relabelled rows continue this many steps past the PFNN's first obstacle contact."""
+
+
+def _relabel_outcome(
+    seed: int, cfg: DatagenConfig, scene: Any, res: Any, policy: RelabelPolicy, guide: Any
+) -> EpisodeOutcome:
+    """Rows of a relabelled PFNN run: its states, the expert's targets, the PFNN's phase."""
+    summary = res.summary()
+    T = len(res.observations)
+    if res.collisions:
+        T = min(T, int(np.argmax(res.obstacle_contact)) + 1 + RELABEL_STEPS_AFTER_CONTACT)
+    X, Y, _ = episode_rows(
+        res.observations[:T],
+        policy.labels[:T],
+        cfg.control_period_s,
+        len(res.observations[0].obst_dist),
+        cfg.features,
+        guide.future if cfg.features.guide == "field" else None,
+        np.asarray(scene.q_goal) if cfg.features.goal_posture else None,
+        commanded=policy.commanded[:T],
+    )
+    Y[:, -1] = np.asarray(policy.phase_deltas[:T], np.float32)
+    P = np.asarray(policy.phases[:T], np.float32)
+    summary["relabelled_rows"] = T
+    return EpisodeOutcome(seed, True, "ok", summary, X, Y, P)
+
+
 def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     """One expert episode on the scene of ``seed``; never raises for a failed episode."""
     from sim.rollout import RolloutConfig, expert_policy, run_episode
@@ -225,9 +308,12 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
                 guide=policy.expert.guide,
                 goal_posture=np.asarray(scene.q_goal),
             )
-            policy = HandoverPolicy(
-                ctrl, policy.expert, first, cfg.handover_clearance_m, cfg.handover_steps[0]
-            )
+            if cfg.aggregation == "relabel":
+                policy = RelabelPolicy(ctrl, policy.expert)
+            else:
+                policy = HandoverPolicy(
+                    ctrl, policy.expert, first, cfg.handover_clearance_m, cfg.handover_steps[0]
+                )
         res = run_episode(
             scene,
             policy,
@@ -242,6 +328,8 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
             first = policy.switch_step
     except RobopfnnError as exc:
         return EpisodeOutcome(seed, False, f"error: {exc}", {})
+    if isinstance(policy, RelabelPolicy):
+        return _relabel_outcome(seed, cfg, scene, res, policy, policy.expert.guide)
     if first >= len(res.observations):
         return EpisodeOutcome(seed, False, "PFNN reached the goal before the handover", {})
     summary = res.summary()
@@ -422,7 +510,7 @@ def generate(
             ds.P,
             ds.input_layout,
             ds.output_layout,
-            {**ds.meta, "source": f"sim.datagen PFNN->expert handover ({cfg.handover_model})"},
+            {**ds.meta, "source": f"sim.datagen PFNN {cfg.aggregation} ({cfg.handover_model})"},
             ds.episode,
         )
     if append is not None:

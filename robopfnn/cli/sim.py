@@ -49,6 +49,14 @@ def register(sub: Any) -> None:
         "this to an obstacle [m] (0 = random step only) [0]",
     )
     p.add_argument(
+        "--aggregation",
+        choices=("handover", "relabel"),
+        default="handover",
+        help="with --handover-model: 'handover' records the expert's recovery after the "
+        "handover step; 'relabel' (DAgger) lets the PFNN drive the whole episode and labels "
+        "every state it visits with the expert's target from there [handover]",
+    )
+    p.add_argument(
         "--link-points",
         action=argparse.BooleanOptionalAction,
         default=False,
@@ -140,6 +148,7 @@ def _datagen(args: argparse.Namespace) -> int:
         backend=args.backend,
         handover_model=None if args.handover_model is None else str(args.handover_model),
         handover_clearance_m=args.handover_clearance,
+        aggregation=args.aggregation,
         features=ArmFeatureConfig(
             guide="field",
             link_points=args.link_points,

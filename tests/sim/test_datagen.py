@@ -190,3 +190,60 @@ def test_the_experts_tuning_reaches_the_episodes() -> None:
     assert on.ok and off.ok and on.Y is not None and off.Y is not None
     n = min(len(on.Y), len(off.Y))
     assert not np.allclose(on.Y[:n], off.Y[:n])
+
+
+class _Phased(_Counter):
+    def step(self, obs: object) -> np.ndarray:
+        self.phase = (self.phase + 0.5) % (2 * np.pi)
+        return super().step(obs)
+
+
+def test_relabel_executes_the_pfnn_and_labels_every_step_with_the_expert() -> None:
+    from sim.datagen import RelabelPolicy
+
+    pfnn, expert = _Phased(1.0), _Counter(2.0)
+    pfnn.phase = 5.5
+    pol = RelabelPolicy(pfnn, expert)
+    pol.reset(_Obs(np.zeros(2)))
+    outs = [pol.act(_Obs(np.full(2, 0.1 * k)))[0] for k in range(4)]
+    assert outs == [1.0] * 4 and pfnn.calls == 4 and expert.calls == 4
+    np.testing.assert_allclose(np.array(pol.labels), 2.0)
+    np.testing.assert_allclose(np.array(pol.commanded), 1.0)
+    # restarted every step from the measurement, the PFNN's previous command and the speed
+    assert len(expert.reset_at) == 4
+    assert expert.reset_at[0][1] is None
+    for k, (q, q_target, speed) in enumerate(expert.reset_at[1:], start=1):
+        np.testing.assert_allclose(q, np.full(2, 0.1 * k))
+        np.testing.assert_allclose(q_target, [1.0, 1.0])
+        assert speed == pytest.approx(0.002 / 0.04)
+    # the PFNN's own phase and increment, across the wrap at 2 pi
+    np.testing.assert_allclose(pol.phases[:2], [5.5, 6.0])
+    np.testing.assert_allclose(pol.phase_deltas, 0.5)
+    with pytest.raises(ConfigError, match="needs a handover_model"):
+        DatagenConfig(aggregation="relabel")
+    with pytest.raises(ConfigError, match="aggregation must be"):
+        DatagenConfig(aggregation="dagger", handover_model="m.npz")
+
+
+def test_relabelled_rows_hold_the_commanded_target_as_the_last_target() -> None:
+    from robopfnn.controller import ArmFeatureConfig, ArmObservation
+
+    obs = [
+        ArmObservation(
+            q=np.full(7, 0.1 * k),
+            dq=np.zeros(7),
+            ee_pos=np.array([0.2, 0.0, 0.1 + 0.01 * k]),
+            goal_offset=np.array([0.0, 0.0, 0.05]),
+            obst_dist=np.full(9, 0.2),
+            obst_dir=np.zeros((9, 3)),
+        )
+        for k in range(3)
+    ]
+    labels = [o.q + 0.05 for o in obs]
+    sent = [o.q + 0.02 for o in obs]
+    X, Y, _ = episode_rows(obs, labels, 0.04, 9, ArmFeatureConfig(), commanded=sent)
+    sl = arm_input_layout(7, 9).slices()["last_target"]
+    np.testing.assert_allclose(Y[:, :7], 0.05, atol=1e-6)
+    np.testing.assert_allclose(X[0, sl], 0.0)  # at rest before the first command
+    # the next input holds what was sent (q_k + 0.02), relative to the next angle q_k + 0.1
+    np.testing.assert_allclose(X[1:, sl], 0.02 - 0.1, atol=1e-6)

@@ -202,3 +202,52 @@ def test_a_goal_posture_model_gets_the_scenes_witness_or_an_ik_posture(tmp_path:
     mujoco.mj_kinematics(model, data)
     ee = data.site(EE_SITE).xpos
     assert np.linalg.norm(ee - data.site(GOAL_SITE).xpos) < 0.006
+
+
+def test_relabel_round_keeps_every_pfnn_run_with_the_experts_labels(
+    tiny_model: Path, tmp_path: Path
+) -> None:
+    cfg = DatagenConfig(
+        episodes=2, seed=30, workers=1, handover_model=str(tiny_model), aggregation="relabel"
+    )
+    ds, outcomes = generate(cfg, tmp_path / "rl")
+    # a relabelled run is data whether or not the PFNN got there (the tiny one does not)
+    assert all(o.ok for o in outcomes) and "relabel" in ds.meta["source"]
+    assert ds.n == sum(o.summary["relabelled_rows"] for o in outcomes)
+    for o in outcomes:
+        steps, rows = o.summary["steps"], o.summary["relabelled_rows"]
+        assert rows == steps or (o.summary["collisions"] and rows < steps)
+    # the phase is the PFNN's own: starts at 0, stays in [0, 2 pi), advances by the increment
+    for s in np.unique(ds.episode):
+        p = ds.P[ds.episode == s]
+        dp = ds.Y[ds.episode == s][:, -1]
+        assert p[0] == 0.0 and np.all((p >= 0) & (p < 2 * np.pi))
+        np.testing.assert_allclose(np.diff(p) % (2 * np.pi), dp[:-1] % (2 * np.pi), atol=1e-5)
+
+
+def test_the_relabelling_expert_reproduces_its_own_commands() -> None:
+    """Restarted every step from the arm's state, the expert gives the targets it gives when
+    it drives itself (direct mode: the restart keeps what its next step depends on)."""
+    from sim.datagen import RelabelPolicy
+    from sim.rollout import RolloutConfig, expert_policy, run_episode
+    from sim.scenes import SceneConfig, compile_scene, scene_from_seed
+
+    class Driver:  # the expert as the "PFNN" that drives
+        def __init__(self, expert: object) -> None:
+            self.expert, self.phase = expert, 0.0
+
+        def reset(self) -> None:
+            self.expert.reset(np.asarray(scene.q_start))  # type: ignore[attr-defined]
+
+        def step(self, obs: object) -> np.ndarray:
+            return np.asarray(self.expert.step(obs.q))  # type: ignore[attr-defined]
+
+    rc = RolloutConfig()
+    scene = scene_from_seed("arm", 5000, SceneConfig(start_noise_rad=0.1))
+    model = compile_scene(scene)
+    drv, shadow = expert_policy(scene, model, rc), expert_policy(scene, model, rc)
+    pol = RelabelPolicy(Driver(drv.expert), shadow.expert)
+    res = run_episode(scene, pol, rc, model=model)
+    assert res.reached and drv.expert.fallbacks == 0
+    gap = np.abs(np.array(pol.labels) - np.array(pol.commanded)).max(axis=1)
+    assert np.median(gap) < 1e-3 and gap.max() < 0.02  # vs ~0.05 rad moved per step
