@@ -220,10 +220,16 @@ class HandoverPolicy:
 class RelabelPolicy:
     """The PFNN drives; every step the expert says what it would command from there (DAgger).
 
-    Each step the expert is restarted from the measured state, the PFNN's previous command
-    and the end effector's speed (as at a handover) and takes one step: its target is the
-    label (``labels``); the PFNN's target is executed (``commanded``). ``phases`` and
-    ``phase_deltas`` are the PFNN's own phase before each step and its increment.
+    Each step the expert is restarted from the measured state and the PFNN's previous
+    command (as at a handover) and takes one step: its target is the label (``labels``); the
+    PFNN's target is executed (``commanded``). ``phases`` and ``phase_deltas`` are the PFNN's
+    own phase before each step and its increment.
+
+    The restarted expert's carrot speed is the end effector's measured speed, or, if more,
+    the speed the expert's own ramp from rest reaches by this step (its acceleration bound
+    times the time since the start, up to its cruise speed). Restarted at the measured speed
+    alone, it would label a state where the PFNN has stalled with the first, tiny step of a
+    start from rest, and so teach the stall.
     """
 
     def __init__(self, controller: Any, expert: Any) -> None:
@@ -239,12 +245,16 @@ class RelabelPolicy:
         self.labels, self.commanded, self.phases, self.phase_deltas = [], [], [], []
         self._last_target: np.ndarray | None = None
         self._prev_ee = np.asarray(obs.ee_pos, dtype=float).copy()
+        self._steps = 0
 
     def act(self, obs: Any) -> np.ndarray:
         ee = np.asarray(obs.ee_pos, dtype=float)
+        ecfg = self.expert.cfg
         speed = float(np.linalg.norm(ee - self._prev_ee)) / self.expert.dt
+        ramp = self._steps * ecfg.max_accel * self.expert.dt
         self._prev_ee = ee.copy()
-        self.expert.reset(obs.q, self._last_target, min(speed, self.expert.cfg.max_speed))
+        self._steps += 1
+        self.expert.reset(obs.q, self._last_target, min(max(speed, ramp), ecfg.max_speed))
         self.labels.append(np.asarray(self.expert.step(obs.q), dtype=float))
         p0 = float(self.controller.phase)
         q_t = np.asarray(self.controller.step(obs), dtype=float)

@@ -45,6 +45,7 @@ def test_merge_keeps_rows_and_distinct_episodes() -> None:
 
 class _Cfg:
     max_speed = 0.15
+    max_accel = 0.6
 
 
 class _Counter:
@@ -209,16 +210,23 @@ def test_relabel_executes_the_pfnn_and_labels_every_step_with_the_expert() -> No
     assert outs == [1.0] * 4 and pfnn.calls == 4 and expert.calls == 4
     np.testing.assert_allclose(np.array(pol.labels), 2.0)
     np.testing.assert_allclose(np.array(pol.commanded), 1.0)
-    # restarted every step from the measurement, the PFNN's previous command and the speed
+    # restarted every step from the measurement and the PFNN's previous command, at the
+    # measured speed (0.05 m/s) or the expert's own ramp from rest (0.024 m/s per step)
     assert len(expert.reset_at) == 4
-    assert expert.reset_at[0][1] is None
+    assert expert.reset_at[0][1] is None and expert.reset_at[0][2] == 0.0
     for k, (q, q_target, speed) in enumerate(expert.reset_at[1:], start=1):
         np.testing.assert_allclose(q, np.full(2, 0.1 * k))
         np.testing.assert_allclose(q_target, [1.0, 1.0])
-        assert speed == pytest.approx(0.002 / 0.04)
+        assert speed == pytest.approx(max(0.002 / 0.04, k * 0.6 * 0.04))
     # the PFNN's own phase and increment, across the wrap at 2 pi
     np.testing.assert_allclose(pol.phases[:2], [5.5, 6.0])
     np.testing.assert_allclose(pol.phase_deltas, 0.5)
+    # a stalled arm (no motion) is still relabelled at the speed the ramp has reached
+    pol.reset(_Obs(np.zeros(2)))
+    expert.reset_at.clear()
+    for _ in range(10):
+        pol.act(_Obs(np.zeros(2)))
+    assert [s for _, _, s in expert.reset_at][-3:] == pytest.approx([0.15] * 3)
     with pytest.raises(ConfigError, match="needs a handover_model"):
         DatagenConfig(aggregation="relabel")
     with pytest.raises(ConfigError, match="aggregation must be"):

@@ -250,4 +250,4 @@ def test_the_relabelling_expert_reproduces_its_own_commands() -> None:
     res = run_episode(scene, pol, rc, model=model)
     assert res.reached and drv.expert.fallbacks == 0
     gap = np.abs(np.array(pol.labels) - np.array(pol.commanded)).max(axis=1)
-    assert np.median(gap) < 1e-3 and gap.max() < 0.02  # vs ~0.05 rad moved per step
+    assert np.median(gap) < 5e-4 and gap.max() < 2e-3  # vs ~0.05 rad moved per step
