@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robopfnn.controller import arm_input_layout, arm_output_layout
+from robopfnn.controller import ArmObservation, arm_input_layout, arm_output_layout
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError
 from sim.datagen import EVAL_SEED_BASE, DatagenConfig, HandoverPolicy, episode_rows, merge
@@ -110,10 +110,9 @@ def test_handover_comes_early_when_a_link_gets_close_but_not_before_min_step() -
         DatagenConfig(handover_clearance_m=-0.01)
 
 
-def test_episode_rows_label_targets_relative_to_measurement() -> None:
-    from robopfnn.controller import ArmObservation
-
-    obs = [
+def _steps(n: int) -> list[ArmObservation]:
+    """Observations of an arm moving 0.1 rad per joint and 1 cm up per step (7 joints, 9 links)."""
+    return [
         ArmObservation(
             q=np.full(7, 0.1 * k),
             dq=np.zeros(7),
@@ -122,8 +121,12 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
             obst_dist=np.full(9, 0.2),
             obst_dir=np.zeros((9, 3)),
         )
-        for k in range(4)
+        for k in range(n)
     ]
+
+
+def test_episode_rows_label_targets_relative_to_measurement() -> None:
+    obs = _steps(4)
     targets = [o.q + 0.05 for o in obs]
     from robopfnn.controller import ArmFeatureConfig
 
@@ -234,19 +237,9 @@ def test_relabel_executes_the_pfnn_and_labels_every_step_with_the_expert() -> No
 
 
 def test_relabelled_rows_hold_the_commanded_target_as_the_last_target() -> None:
-    from robopfnn.controller import ArmFeatureConfig, ArmObservation
+    from robopfnn.controller import ArmFeatureConfig
 
-    obs = [
-        ArmObservation(
-            q=np.full(7, 0.1 * k),
-            dq=np.zeros(7),
-            ee_pos=np.array([0.2, 0.0, 0.1 + 0.01 * k]),
-            goal_offset=np.array([0.0, 0.0, 0.05]),
-            obst_dist=np.full(9, 0.2),
-            obst_dir=np.zeros((9, 3)),
-        )
-        for k in range(3)
-    ]
+    obs = _steps(3)
     labels = [o.q + 0.05 for o in obs]
     sent = [o.q + 0.02 for o in obs]
     X, Y, _ = episode_rows(obs, labels, 0.04, 9, ArmFeatureConfig(), commanded=sent)
