@@ -113,7 +113,10 @@ class DatagenConfig:
                 f"aggregation must be 'handover' or 'relabel', got {self.aggregation!r}"
             )
         if self.aggregation == "relabel" and self.handover_model is None:
-            raise ConfigError("aggregation 'relabel' needs a handover_model (the PFNN that drives)")
+            raise ConfigError(
+                "aggregation 'relabel' needs a handover_model (--handover-model: the PFNN "
+                "that drives)"
+            )
         if self.backend not in ("process", "ray"):
             raise ConfigError(f"backend must be 'process' or 'ray', got {self.backend!r}")
 
