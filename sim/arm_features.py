@@ -149,14 +149,13 @@ def link_distance_jacobian(
     spec: ArmFeatureSpec,
     geometry: tuple[np.ndarray, np.ndarray, np.ndarray],
     dofs: np.ndarray | None = None,
-    within: float | None = None,
 ) -> np.ndarray:
     """Per link, how its obstacle distance changes with the joints: ``(L, len(dofs))``.
 
     Row ``i`` is ``-n_i^T J_p(p_i)`` (``p_i`` the link's nearest point, ``n_i`` the unit vector
     from it to the obstacle, ``J_p`` the positional Jacobian of the link's body at that point),
-    so ``row @ dq`` is the rate at which the distance grows. Rows of links at least ``within``
-    (default ``spec.distmax``) from every obstacle are zero. Needs ``data`` after kinematics
+    so ``row @ dq`` is the rate at which the distance grows. Rows of links at least
+    ``spec.distmax`` from every obstacle are zero. Needs ``data`` after kinematics
     (runs ``mj_comPos`` on it).
 
     Args:
@@ -165,11 +164,10 @@ def link_distance_jacobian(
     """
     dist, direc, point = geometry
     cols = np.arange(model.nv) if dofs is None else np.asarray(dofs)
-    limit = spec.distmax if within is None else within
     jac = np.zeros((spec.n_links, len(cols)))
     pos, rot = base_frame(data, spec)
     jacp = np.zeros((3, model.nv))
-    near = np.flatnonzero(dist < limit)
+    near = np.flatnonzero(dist < spec.distmax)
     if len(near):
         mujoco.mj_comPos(model, data)  # mj_jac reads cdof, which kinematics alone leaves stale
     for i in near:

@@ -56,7 +56,7 @@ class ClearanceTask(mink.Task):
     def _geometry(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
         m, d = configuration.model, configuration.data
         geometry = link_obstacle_geometry(m, d, self.spec)
-        jac = link_distance_jacobian(m, d, self.spec, geometry, within=self.distance)
+        jac = link_distance_jacobian(m, d, self.spec, geometry)  # spec.distmax = distance
         return np.minimum(0.0, geometry[0] - self.distance), jac
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:

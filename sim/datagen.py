@@ -225,8 +225,8 @@ class RelabelPolicy:
 
     Each step the expert is restarted from the measured state and the PFNN's previous
     command (as at a handover) and takes one step: its target is the label (``labels``); the
-    PFNN's target is executed (``commanded``). ``phases`` and ``phase_deltas`` are the PFNN's
-    own phase before each step and its increment.
+    PFNN's target is executed (and returned, so the rollout records it). ``phases`` and
+    ``phase_deltas`` are the PFNN's own phase before each step and its increment.
 
     The restarted expert's carrot speed is the end effector's measured speed, or, if more,
     the speed the expert's own ramp from rest reaches by this step (its acceleration bound
@@ -239,13 +239,12 @@ class RelabelPolicy:
         self.controller = controller
         self.expert = expert
         self.labels: list[np.ndarray] = []
-        self.commanded: list[np.ndarray] = []
         self.phases: list[float] = []
         self.phase_deltas: list[float] = []
 
     def reset(self, obs: Any) -> None:
         self.controller.reset()
-        self.labels, self.commanded, self.phases, self.phase_deltas = [], [], [], []
+        self.labels, self.phases, self.phase_deltas = [], [], []
         self._last_target: np.ndarray | None = None
         self._prev_ee = np.asarray(obs.ee_pos, dtype=float).copy()
         self._steps = 0
@@ -263,7 +262,6 @@ class RelabelPolicy:
         q_t = np.asarray(self.controller.step(obs), dtype=float)
         self.phases.append(p0)
         self.phase_deltas.append(float((self.controller.phase - p0) % TWO_PI))
-        self.commanded.append(q_t)
         self._last_target = q_t
         return q_t
 
@@ -273,7 +271,7 @@ RELABEL_STEPS_AFTER_CONTACT = 5
 
 
 def _relabel_outcome(
-    seed: int, cfg: DatagenConfig, scene: Any, res: Any, policy: RelabelPolicy, guide: Any
+    seed: int, cfg: DatagenConfig, scene: Any, res: Any, policy: RelabelPolicy
 ) -> EpisodeOutcome:
     """Rows of a relabelled PFNN run: its states, the expert's targets, the PFNN's phase."""
     summary = res.summary()
@@ -286,9 +284,9 @@ def _relabel_outcome(
         cfg.control_period_s,
         len(res.observations[0].obst_dist),
         cfg.features,
-        guide.future if cfg.features.guide == "field" else None,
+        policy.expert.guide.future if cfg.features.guide == "field" else None,
         np.asarray(scene.q_goal) if cfg.features.goal_posture else None,
-        commanded=policy.commanded[:T],
+        commanded=res.targets[:T],
     )
     Y[:, -1] = np.asarray(policy.phase_deltas[:T], np.float32)
     P = np.asarray(policy.phases[:T], np.float32)
@@ -342,7 +340,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     except RobopfnnError as exc:
         return EpisodeOutcome(seed, False, f"error: {exc}", {})
     if isinstance(policy, RelabelPolicy):
-        return _relabel_outcome(seed, cfg, scene, res, policy, policy.expert.guide)
+        return _relabel_outcome(seed, cfg, scene, res, policy)
     if first >= len(res.observations):
         return EpisodeOutcome(seed, False, "PFNN reached the goal before the handover", {})
     summary = res.summary()

@@ -212,7 +212,6 @@ def test_relabel_executes_the_pfnn_and_labels_every_step_with_the_expert() -> No
     outs = [pol.act(_Obs(np.full(2, 0.1 * k)))[0] for k in range(4)]
     assert outs == [1.0] * 4 and pfnn.calls == 4 and expert.calls == 4
     np.testing.assert_allclose(np.array(pol.labels), 2.0)
-    np.testing.assert_allclose(np.array(pol.commanded), 1.0)
     # restarted every step from the measurement and the PFNN's previous command, at the
     # measured speed (0.05 m/s) or the expert's own ramp from rest (0.024 m/s per step)
     assert len(expert.reset_at) == 4

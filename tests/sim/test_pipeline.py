@@ -247,7 +247,7 @@ def test_the_relabelling_expert_reproduces_its_own_commands() -> None:
     model = compile_scene(scene)
     drv, shadow = expert_policy(scene, model, rc), expert_policy(scene, model, rc)
     pol = RelabelPolicy(Driver(drv.expert), shadow.expert)
-    res = run_episode(scene, pol, rc, model=model)
+    res = run_episode(scene, pol, rc, model=model, record=True)
     assert res.reached and drv.expert.fallbacks == 0
-    gap = np.abs(np.array(pol.labels) - np.array(pol.commanded)).max(axis=1)
+    gap = np.abs(np.array(pol.labels) - np.array(res.targets)).max(axis=1)
     assert np.median(gap) < 5e-4 and gap.max() < 2e-3  # vs ~0.05 rad moved per step
