@@ -75,7 +75,9 @@ class DatagenConfig:
         aggregation: How ``handover_model`` is used: ``"handover"`` (the PFNN, then the
             expert's recovery, which is recorded) or ``"relabel"`` (DAgger proper: the PFNN
             drives the whole episode and every state it visits is labelled with the target the
-            expert would command from there; rows end a few steps after a first contact).
+            expert would command from there; rows end a few steps after a first contact) or
+            ``"recover"`` (relabel, and where the PFNN stalls the expert takes over with its
+            fallback; that recovery is recorded too, :class:`RelabelPolicy`).
     """
 
     robot: str = "arm"
@@ -108,14 +110,14 @@ class DatagenConfig:
             )
         if not self.handover_clearance_m >= 0.0:
             raise ConfigError(f"handover_clearance_m must be >= 0, got {self.handover_clearance_m}")
-        if self.aggregation not in ("handover", "relabel"):
+        if self.aggregation not in ("handover", "relabel", "recover"):
             raise ConfigError(
-                f"aggregation must be 'handover' or 'relabel', got {self.aggregation!r}"
+                f"aggregation must be 'handover', 'relabel' or 'recover', got {self.aggregation!r}"
             )
-        if self.aggregation == "relabel" and self.handover_model is None:
+        if self.aggregation != "handover" and self.handover_model is None:
             raise ConfigError(
-                "aggregation 'relabel' needs a handover_model (--handover-model: the PFNN "
-                "that drives)"
+                f"aggregation {self.aggregation!r} needs a handover_model (--handover-model: "
+                "the PFNN that drives)"
             )
         if self.backend not in ("process", "ray"):
             raise ConfigError(f"backend must be 'process' or 'ray', got {self.backend!r}")
@@ -233,21 +235,43 @@ class RelabelPolicy:
     times the time since the start, up to its cruise speed). Restarted at the measured speed
     alone, it would label a state where the PFNN has stalled with the first, tiny step of a
     start from rest, and so teach the stall.
+
+    With ``recover``, a PFNN that stalls (the expert's own stuck test on the goal error: less
+    than ``stuck_progress_m`` gained over ``stuck_window_s``) farther than ``min_error_m``
+    from the goal (nearer, the run has already succeeded) hands over:
+    from that step (``switch_step``) the expert drives, starting its fallback at once
+    (:meth:`sim.expert.Expert.request_fallback`), and its commands are the labels. Restarted
+    every step, the expert would only ever label the stalled states with the direct reach
+    that is stuck there too.
     """
 
-    def __init__(self, controller: Any, expert: Any) -> None:
+    def __init__(
+        self, controller: Any, expert: Any, recover: bool = False, min_error_m: float = 0.02
+    ) -> None:
         self.controller = controller
         self.expert = expert
+        self.recover = recover
+        self.min_error_m = min_error_m
+        self.window = max(2, round(expert.cfg.stuck_window_s / expert.dt))
         self.labels: list[np.ndarray] = []
         self.phases: list[float] = []
         self.phase_deltas: list[float] = []
+        self.switch_step: int | None = None
 
     def reset(self, obs: Any) -> None:
         self.controller.reset()
         self.labels, self.phases, self.phase_deltas = [], [], []
+        self.switch_step = None
+        self._errors: list[float] = []
         self._last_target: np.ndarray | None = None
         self._prev_ee = np.asarray(obs.ee_pos, dtype=float).copy()
         self._steps = 0
+
+    def _stalled(self) -> bool:
+        e = self._errors
+        if len(e) <= self.window or e[-1] <= self.min_error_m:
+            return False
+        return bool(e[-self.window - 1] - e[-1] < self.expert.cfg.stuck_progress_m)
 
     def act(self, obs: Any) -> np.ndarray:
         ee = np.asarray(obs.ee_pos, dtype=float)
@@ -256,9 +280,20 @@ class RelabelPolicy:
         ramp = self._steps * ecfg.max_accel * self.expert.dt
         self._prev_ee = ee.copy()
         self._steps += 1
+        self._errors.append(float(np.linalg.norm(obs.goal_offset)))
+        p0 = float(self.controller.phase)
+        if self.switch_step is None and self.recover and self._stalled():
+            self.switch_step = self._steps - 1
+            self.expert.reset(obs.q, self._last_target, 0.0)
+            self.expert.request_fallback()
+        if self.switch_step is not None:
+            q_e = np.asarray(self.expert.step(obs.q), dtype=float)
+            self.labels.append(q_e)
+            self.phases.append(p0)  # the PFNN's phase where it stopped (rows rephase it)
+            self.phase_deltas.append(0.0)
+            return q_e
         self.expert.reset(obs.q, self._last_target, min(max(speed, ramp), ecfg.max_speed))
         self.labels.append(np.asarray(self.expert.step(obs.q), dtype=float))
-        p0 = float(self.controller.phase)
         q_t = np.asarray(self.controller.step(obs), dtype=float)
         self.phases.append(p0)
         self.phase_deltas.append(float((self.controller.phase - p0) % TWO_PI))
@@ -273,25 +308,50 @@ RELABEL_STEPS_AFTER_CONTACT = 5
 def _relabel_outcome(
     seed: int, cfg: DatagenConfig, scene: Any, res: Any, policy: RelabelPolicy
 ) -> EpisodeOutcome:
-    """Rows of a relabelled PFNN run: its states, the expert's targets, the PFNN's phase."""
+    """Rows of a relabelled PFNN run: its states, the expert's targets, the PFNN's phase.
+
+    The PFNN's rows end a few steps after its first obstacle contact. After a recovery
+    handover (``policy.switch_step``) the stalled window before it is dropped (the direct
+    labels there are stuck too), and the expert's part is kept if it reached the goal
+    without touching (after 5 steps to get clear), minus its own stuck windows, with the
+    phase running on from the PFNN's to 2 pi as after a handover.
+    """
     summary = res.summary()
     T = len(res.observations)
-    if res.collisions:
-        T = min(T, int(np.argmax(res.obstacle_contact)) + 1 + RELABEL_STEPS_AFTER_CONTACT)
+    s = T if policy.switch_step is None else policy.switch_step
+    contact = np.asarray(res.obstacle_contact, bool)
+    first_contact = int(np.argmax(contact)) if contact.any() else T
     X, Y, _ = episode_rows(
-        res.observations[:T],
-        policy.labels[:T],
+        res.observations,
+        policy.labels,
         cfg.control_period_s,
         len(res.observations[0].obst_dist),
         cfg.features,
         policy.expert.guide.future if cfg.features.guide == "field" else None,
         np.asarray(scene.q_goal) if cfg.features.goal_posture else None,
-        commanded=res.targets[:T],
+        commanded=res.targets,
     )
-    Y[:, -1] = np.asarray(policy.phase_deltas[:T], np.float32)
-    P = np.asarray(policy.phases[:T], np.float32)
-    summary["relabelled_rows"] = T
-    return EpisodeOutcome(seed, True, "ok", summary, X, Y, P)
+    Y[:, -1] = np.asarray(policy.phase_deltas, np.float32)
+    P = np.asarray(policy.phases, np.float32)
+    keep = np.zeros(T, bool)
+    keep[: min(s, first_contact + 1 + RELABEL_STEPS_AFTER_CONTACT)] = True
+    recovered = False
+    if s < T:
+        keep[max(0, s - policy.window) : s] = False
+        recovered = bool(res.reached) and first_contact >= s and not contact[s + 5 :].any()
+        if recovered:
+            n = T - s
+            p0 = float(P[s])
+            P[s:] = (p0 + (TWO_PI - p0) * np.arange(n) / n).astype(np.float32)
+            Y[s:, -1] = (TWO_PI - p0) / n
+            keep[s:] = True
+            stuck = [s + i - 1 for i in policy.expert.stuck_steps if s <= s + i - 1 < T]
+            keep[stuck] = False
+    summary["relabelled_rows"] = int(keep[:s].sum())
+    summary["recovery_rows"] = int(keep[s:].sum())
+    summary["switch_step"] = None if s == T else s
+    summary["recovered"] = recovered
+    return EpisodeOutcome(seed, True, "ok", summary, X[keep], Y[keep], P[keep])
 
 
 def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
@@ -319,8 +379,10 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
                 guide=policy.expert.guide,
                 goal_posture=np.asarray(scene.q_goal),
             )
-            if cfg.aggregation == "relabel":
-                policy = RelabelPolicy(ctrl, policy.expert)
+            if cfg.aggregation in ("relabel", "recover"):
+                policy = RelabelPolicy(
+                    ctrl, policy.expert, cfg.aggregation == "recover", rcfg.tolerance_m
+                )
             else:
                 policy = HandoverPolicy(
                     ctrl, policy.expert, first, cfg.handover_clearance_m, cfg.handover_steps[0]

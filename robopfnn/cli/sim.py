@@ -50,11 +50,13 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--aggregation",
-        choices=("handover", "relabel"),
+        choices=("handover", "relabel", "recover"),
         default="handover",
         help="with --handover-model: 'handover' records the expert's recovery after the "
         "handover step; 'relabel' (DAgger) lets the PFNN drive the whole episode and labels "
-        "every state it visits with the expert's target from there [handover]",
+        "every state it visits with the expert's target from there; 'recover' relabels too, "
+        "and where the PFNN stalls the expert takes over with its fallback and that recovery "
+        "is recorded [handover]",
     )
     p.add_argument(
         "--link-points",

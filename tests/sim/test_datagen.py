@@ -46,6 +46,8 @@ def test_merge_keeps_rows_and_distinct_episodes() -> None:
 class _Cfg:
     max_speed = 0.15
     max_accel = 0.6
+    stuck_window_s = 0.2
+    stuck_progress_m = 0.01
 
 
 class _Counter:
@@ -57,6 +59,7 @@ class _Counter:
         self.calls = 0
         self.phase = 1.5
         self.reset_at: list[tuple[np.ndarray, np.ndarray | None, float]] = []
+        self.fallback_requests = 0
 
     def reset(
         self, q: np.ndarray | None = None, q_target: np.ndarray | None = None, speed: float = 0.0
@@ -68,12 +71,16 @@ class _Counter:
         self.calls += 1
         return np.full(2, self.value)
 
+    def request_fallback(self) -> None:
+        self.fallback_requests += 1
+
 
 class _Obs:
-    def __init__(self, q: np.ndarray, clearance: float = 0.2) -> None:
+    def __init__(self, q: np.ndarray, clearance: float = 0.2, error: float = 0.1) -> None:
         self.q = q
         self.ee_pos = np.array([0.002 * q[0] / 0.1, 0.0, 0.0])  # 2 mm per step
         self.obst_dist = np.array([0.3, clearance])
+        self.goal_offset = np.array([error, 0.0, 0.0])
 
 
 def test_handover_switches_once_and_restarts_the_expert_from_measurement() -> None:
@@ -247,3 +254,32 @@ def test_relabelled_rows_hold_the_commanded_target_as_the_last_target() -> None:
     np.testing.assert_allclose(X[0, sl], 0.0)  # at rest before the first command
     # the next input holds what was sent (q_k + 0.02), relative to the next angle q_k + 0.1
     np.testing.assert_allclose(X[1:, sl], 0.02 - 0.1, atol=1e-6)
+
+
+def test_recover_hands_a_stalled_pfnn_to_the_experts_fallback() -> None:
+    from sim.datagen import RelabelPolicy
+
+    pfnn, expert = _Phased(1.0), _Counter(2.0)
+    pol = RelabelPolicy(pfnn, expert, recover=True)
+    assert pol.window == 5  # the expert's stuck window: 0.2 s at 0.04 s
+    pol.reset(_Obs(np.zeros(2)))
+    # 3 cm closer per step for 4 steps, then stalled at 10 cm
+    errors = [0.22, 0.19, 0.16, 0.13] + [0.1] * 8
+    outs = [pol.act(_Obs(np.full(2, 0.1 * k), error=e))[0] for k, e in enumerate(errors)]
+    # no progress over the window for the first time at step 9 (0.1 - 0.1 < 1 cm): from
+    # there the expert drives, restarted once at rest with its fallback requested
+    assert pol.switch_step == 9
+    assert outs == [1.0] * 9 + [2.0] * 3 and pfnn.calls == 9
+    assert expert.fallback_requests == 1 and expert.reset_at[-1][2] == 0.0
+    np.testing.assert_allclose(expert.reset_at[-1][1], [1.0, 1.0])  # from the PFNN's command
+    np.testing.assert_allclose(np.array(pol.labels), 2.0)
+    assert len(pol.phases) == len(pol.phase_deltas) == 12
+    # a stall nearer the goal than the success tolerance is no stall, nor is slow progress
+    for errs in ([0.015] * 12, list(np.linspace(0.3, 0.1, 12))):
+        pol = RelabelPolicy(_Phased(1.0), _Counter(2.0), recover=True)
+        pol.reset(_Obs(np.zeros(2)))
+        for k, e in enumerate(errs):
+            pol.act(_Obs(np.full(2, 0.1 * k), error=e))
+        assert pol.switch_step is None
+    with pytest.raises(ConfigError, match="'recover' needs a handover_model"):
+        DatagenConfig(aggregation="recover")

@@ -225,6 +225,35 @@ def test_relabel_round_keeps_every_pfnn_run_with_the_experts_labels(
         np.testing.assert_allclose(np.diff(p) % (2 * np.pi), dp[:-1] % (2 * np.pi), atol=1e-5)
 
 
+def test_recover_round_records_the_experts_way_out_of_a_pfnn_stall(
+    tiny_model: Path, tmp_path: Path
+) -> None:
+    cfg = DatagenConfig(
+        episodes=2, seed=30, workers=1, handover_model=str(tiny_model), aggregation="recover"
+    )
+    ds, outcomes = generate(cfg, tmp_path / "rc")
+    assert all(o.ok for o in outcomes)
+    assert ds.n == sum(o.summary["relabelled_rows"] + o.summary["recovery_rows"] for o in outcomes)
+    window = round(cfg.expert.stuck_window_s / cfg.control_period_s)
+    switched = [o for o in outcomes if o.summary["switch_step"] is not None]
+    assert switched  # the tiny model stalls
+    for o in switched:
+        s = o.summary["switch_step"]
+        # the stalled window before the handover is not data; the PFNN's rows before it are
+        rows = o.summary["relabelled_rows"]
+        assert rows == s - window or (o.summary["collisions"] and rows < s - window)
+        if not o.summary["recovered"]:
+            assert o.summary["recovery_rows"] == 0
+            continue
+        assert o.summary["reached"] and 0 < o.summary["recovery_rows"] <= o.summary["steps"] - s
+        p = ds.P[ds.episode == o.seed][s - window :]
+        dp = ds.Y[ds.episode == o.seed][s - window :, -1]
+        # the expert's part runs on from the PFNN's phase towards 2 pi, one increment a row
+        assert np.all(np.diff(p) > 0) and p[-1] < 2 * np.pi
+        np.testing.assert_allclose(p[-1] + dp[-1], 2 * np.pi, atol=1e-4)
+    assert any(o.summary["recovered"] for o in switched)
+
+
 def test_the_relabelling_expert_reproduces_its_own_commands() -> None:
     """Restarted every step from the arm's state, the expert gives the targets it gives when
     it drives itself (direct mode: the restart keeps what its next step depends on)."""
