@@ -238,11 +238,12 @@ class RelabelPolicy:
 
     With ``recover``, a PFNN that stalls (the expert's own stuck test on the goal error: less
     than ``stuck_progress_m`` gained over ``stuck_window_s``) farther than ``min_error_m``
-    from the goal (nearer, the run has already succeeded) hands over:
-    from that step (``switch_step``) the expert drives, starting its fallback at once
-    (:meth:`sim.expert.Expert.request_fallback`), and its commands are the labels. Restarted
-    every step, the expert would only ever label the stalled states with the direct reach
-    that is stuck there too.
+    from the goal (nearer, the run has already succeeded) hands over: from that step
+    (``switch_step``) the expert is no longer restarted but drives on from its restart there,
+    with its own stuck test and fallbacks, and its commands are the labels. A stalled PFNN
+    is mostly creeping into the goal, where the expert's direct reach is the way on; where
+    that is stuck too, restarting the expert every step would only ever label the stall with
+    it, and the expert driving on gets to its fallback.
     """
 
     def __init__(
@@ -284,18 +285,15 @@ class RelabelPolicy:
         p0 = float(self.controller.phase)
         if self.switch_step is None and self.recover and self._stalled():
             self.switch_step = self._steps - 1
-            self.expert.reset(obs.q, self._last_target, 0.0)
-            self.expert.request_fallback()
-        if self.switch_step is not None:
-            q_e = np.asarray(self.expert.step(obs.q), dtype=float)
-            self.labels.append(q_e)
-            self.phases.append(p0)  # the PFNN's phase where it stopped (rows rephase it)
-            self.phase_deltas.append(0.0)
-            return q_e
-        self.expert.reset(obs.q, self._last_target, min(max(speed, ramp), ecfg.max_speed))
-        self.labels.append(np.asarray(self.expert.step(obs.q), dtype=float))
-        q_t = np.asarray(self.controller.step(obs), dtype=float)
+        if self.switch_step is None or self.switch_step == self._steps - 1:
+            self.expert.reset(obs.q, self._last_target, min(max(speed, ramp), ecfg.max_speed))
+        label = np.asarray(self.expert.step(obs.q), dtype=float)
+        self.labels.append(label)
         self.phases.append(p0)
+        if self.switch_step is not None:  # the expert drives; rows rephase its part
+            self.phase_deltas.append(0.0)
+            return label
+        q_t = np.asarray(self.controller.step(obs), dtype=float)
         self.phase_deltas.append(float((self.controller.phase - p0) % TWO_PI))
         self._last_target = q_t
         return q_t
@@ -311,10 +309,11 @@ def _relabel_outcome(
     """Rows of a relabelled PFNN run: its states, the expert's targets, the PFNN's phase.
 
     The PFNN's rows end a few steps after its first obstacle contact. After a recovery
-    handover (``policy.switch_step``) the stalled window before it is dropped (the direct
-    labels there are stuck too), and the expert's part is kept if it reached the goal
+    handover (``policy.switch_step``) the expert's part is kept if it reached the goal
     without touching (after 5 steps to get clear), minus its own stuck windows, with the
-    phase running on from the PFNN's to 2 pi as after a handover.
+    phase running on from the PFNN's to 2 pi as after a handover; if the expert was stuck
+    from the takeover on, the PFNN's stalled window before it goes too (its direct labels
+    are the same stuck reach).
     """
     summary = res.summary()
     T = len(res.observations)
@@ -337,7 +336,10 @@ def _relabel_outcome(
     keep[: min(s, first_contact + 1 + RELABEL_STEPS_AFTER_CONTACT)] = True
     recovered = False
     if s < T:
-        keep[max(0, s - policy.window) : s] = False
+        stuck = [s + i - 1 for i in policy.expert.stuck_steps if s + i - 1 < T]
+        if stuck and stuck[0] <= s:
+            # the expert was stuck from the takeover on: so were the labels of the stall
+            keep[max(0, s - policy.window) : s] = False
         recovered = bool(res.reached) and first_contact >= s and not contact[s + 5 :].any()
         if recovered:
             n = T - s
@@ -345,8 +347,7 @@ def _relabel_outcome(
             P[s:] = (p0 + (TWO_PI - p0) * np.arange(n) / n).astype(np.float32)
             Y[s:, -1] = (TWO_PI - p0) / n
             keep[s:] = True
-            stuck = [s + i - 1 for i in policy.expert.stuck_steps if s <= s + i - 1 < T]
-            keep[stuck] = False
+            keep[[i for i in stuck if i >= s]] = False
     summary["relabelled_rows"] = int(keep[:s].sum())
     summary["recovery_rows"] = int(keep[s:].sum())
     summary["switch_step"] = None if s == T else s

@@ -196,7 +196,6 @@ class Expert:
         self.stuck_steps: list[int] = []
         self.path: list[np.ndarray] = []
         self._witness_tried = False
-        self._fallback_requested = False
         self._fspec = arm_feature_spec(model, self.cfg.detection_distance)
         self.planner = JointPlanner(model)
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -231,16 +230,6 @@ class Expert:
         self.stuck_steps = []
         self.path = []
         self._witness_tried = False
-        self._fallback_requested = False
-
-    def request_fallback(self) -> None:
-        """Start the next fallback on the next :meth:`step`, as if stuck there.
-
-        For a caller that has judged the arm stuck itself (a PFNN that stalled, taken over
-        at that point): the expert plans its way out at once instead of first spending its
-        own stuck window trying to reach directly.
-        """
-        self._fallback_requested = True
 
     def _ee(self) -> np.ndarray:
         return self.conf.get_transform_frame_to_world(robotlib.EE_SITE, "site").translation()
@@ -329,17 +318,14 @@ class Expert:
         else:
             measure = err
         self._progress.append(measure)
-        if self._fallback_requested:
-            self._fallback_requested = False
-        else:
-            if len(self._progress) <= window:
-                return
-            gained = self._progress[-window - 1] - measure
-            if gained >= self.cfg.stuck_progress_m or (self.mode == "direct" and err <= 0.01):
-                return
-            # the window that showed no progress: demonstrations drop it (see sim.datagen)
-            self.stuck_steps.extend(range(max(0, self.steps - window), self.steps + 1))
+        if len(self._progress) <= window:
+            return
+        gained = self._progress[-window - 1] - measure
+        if gained >= self.cfg.stuck_progress_m or (self.mode == "direct" and err <= 0.01):
+            return
         self.fallbacks += 1
+        # the window that showed no progress: demonstrations drop it (see sim.datagen)
+        self.stuck_steps.extend(range(max(0, self.steps - window), self.steps + 1))
         self._progress = []
         self.speed = 0.0
         first_witness = self.cfg.witness_first and not self._witness_tried

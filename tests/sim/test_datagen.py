@@ -59,7 +59,6 @@ class _Counter:
         self.calls = 0
         self.phase = 1.5
         self.reset_at: list[tuple[np.ndarray, np.ndarray | None, float]] = []
-        self.fallback_requests = 0
 
     def reset(
         self, q: np.ndarray | None = None, q_target: np.ndarray | None = None, speed: float = 0.0
@@ -70,9 +69,6 @@ class _Counter:
     def step(self, obs: object) -> np.ndarray:
         self.calls += 1
         return np.full(2, self.value)
-
-    def request_fallback(self) -> None:
-        self.fallback_requests += 1
 
 
 class _Obs:
@@ -256,7 +252,7 @@ def test_relabelled_rows_hold_the_commanded_target_as_the_last_target() -> None:
     np.testing.assert_allclose(X[1:, sl], 0.02 - 0.1, atol=1e-6)
 
 
-def test_recover_hands_a_stalled_pfnn_to_the_experts_fallback() -> None:
+def test_recover_lets_the_expert_drive_on_from_where_the_pfnn_stalled() -> None:
     from sim.datagen import RelabelPolicy
 
     pfnn, expert = _Phased(1.0), _Counter(2.0)
@@ -267,13 +263,13 @@ def test_recover_hands_a_stalled_pfnn_to_the_experts_fallback() -> None:
     errors = [0.22, 0.19, 0.16, 0.13] + [0.1] * 8
     outs = [pol.act(_Obs(np.full(2, 0.1 * k), error=e))[0] for k, e in enumerate(errors)]
     # no progress over the window for the first time at step 9 (0.1 - 0.1 < 1 cm): from
-    # there the expert drives, restarted once at rest with its fallback requested
+    # there the expert drives on from its restart at that step, no longer restarted
     assert pol.switch_step == 9
-    assert outs == [1.0] * 9 + [2.0] * 3 and pfnn.calls == 9
-    assert expert.fallback_requests == 1 and expert.reset_at[-1][2] == 0.0
+    assert outs == [1.0] * 9 + [2.0] * 3 and pfnn.calls == 9 and expert.calls == 12
+    assert len(expert.reset_at) == 10
     np.testing.assert_allclose(expert.reset_at[-1][1], [1.0, 1.0])  # from the PFNN's command
     np.testing.assert_allclose(np.array(pol.labels), 2.0)
-    assert len(pol.phases) == len(pol.phase_deltas) == 12
+    assert len(pol.phases) == len(pol.phase_deltas) == 12 and pol.phase_deltas[9:] == [0.0] * 3
     # a stall nearer the goal than the success tolerance is no stall, nor is slow progress
     for errs in ([0.015] * 12, list(np.linspace(0.3, 0.1, 12))):
         pol = RelabelPolicy(_Phased(1.0), _Counter(2.0), recover=True)

@@ -115,22 +115,3 @@ def test_fallback_order_starts_with_the_witness_posture_by_default(witness_first
         assert expert.mode in ("path", "via") and expert.plans <= 1
     else:
         assert expert.mode in ("path", "via")
-
-
-def test_a_requested_fallback_starts_at_once_and_drops_no_steps() -> None:
-    scene = scene_from_seed("arm", 1_000_004)
-    model = compile_scene(scene)
-    expert = Expert(model, np.asarray(scene.goal), 0.04, np.asarray(scene.q_goal))
-    q = np.asarray(scene.q_start, dtype=float)
-    expert.reset(q)
-    expert.step(q)
-    assert expert.mode == "direct" and expert.fallbacks == 0
-    expert.request_fallback()
-    expert.step(q)  # the caller judged the arm stuck: no window of its own first
-    assert expert.mode in ("path", "via") and expert.fallbacks == 1
-    assert expert.stuck_steps == []  # the caller's stall, not one the expert spent
-    expert.reset(q)  # a restart forgets a request not yet served
-    expert.request_fallback()
-    expert.reset(q)
-    expert.step(q)
-    assert expert.mode == "direct" and expert.fallbacks == 0

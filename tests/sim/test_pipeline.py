@@ -239,15 +239,16 @@ def test_recover_round_records_the_experts_way_out_of_a_pfnn_stall(
     assert switched  # the tiny model stalls
     for o in switched:
         s = o.summary["switch_step"]
-        # the stalled window before the handover is not data; the PFNN's rows before it are
+        # the PFNN's rows before the handover are data, less its stalled window where the
+        # expert was stuck from there too
         rows = o.summary["relabelled_rows"]
-        assert rows == s - window or (o.summary["collisions"] and rows < s - window)
+        assert rows in (s, s - window) or (o.summary["collisions"] and rows < s)
         if not o.summary["recovered"]:
             assert o.summary["recovery_rows"] == 0
             continue
         assert o.summary["reached"] and 0 < o.summary["recovery_rows"] <= o.summary["steps"] - s
-        p = ds.P[ds.episode == o.seed][s - window :]
-        dp = ds.Y[ds.episode == o.seed][s - window :, -1]
+        p = ds.P[ds.episode == o.seed][rows:]
+        dp = ds.Y[ds.episode == o.seed][rows:, -1]
         # the expert's part runs on from the PFNN's phase towards 2 pi, one increment a row
         assert np.all(np.diff(p) > 0) and p[-1] < 2 * np.pi
         np.testing.assert_allclose(p[-1] + dp[-1], 2 * np.pi, atol=1e-4)
