@@ -11,7 +11,7 @@ import pytest
 from robopfnn.cli import main
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError
-from sim.datagen import DatagenConfig, generate
+from sim.datagen import DatagenConfig, EpisodeOutcome, generate
 from sim.goals import default_scene, parse_goal, scene_for_goal
 
 KEYS = ("reached", "time_s", "final_error_m", "min_clearance_m", "collisions", "seed")
@@ -204,16 +204,26 @@ def test_a_goal_posture_model_gets_the_scenes_witness_or_an_ik_posture(tmp_path:
     assert np.linalg.norm(ee - data.site(GOAL_SITE).xpos) < 0.006
 
 
+def _aggregated(
+    tiny_model: Path, out: Path, aggregation: str
+) -> tuple[DatagenConfig, Dataset, list[EpisodeOutcome]]:
+    """Two episodes of seeds 30.. driven by the tiny model; every one is data."""
+    cfg = DatagenConfig(
+        episodes=2, seed=30, workers=1, handover_model=str(tiny_model), aggregation=aggregation
+    )
+    ds, outcomes = generate(cfg, out)
+    assert all(o.ok for o in outcomes)
+    assert ds.n == sum(o.summary["relabelled_rows"] + o.summary["recovery_rows"] for o in outcomes)
+    return cfg, ds, outcomes
+
+
 def test_relabel_round_keeps_every_pfnn_run_with_the_experts_labels(
     tiny_model: Path, tmp_path: Path
 ) -> None:
-    cfg = DatagenConfig(
-        episodes=2, seed=30, workers=1, handover_model=str(tiny_model), aggregation="relabel"
-    )
-    ds, outcomes = generate(cfg, tmp_path / "rl")
+    _, ds, outcomes = _aggregated(tiny_model, tmp_path / "rl", "relabel")
     # a relabelled run is data whether or not the PFNN got there (the tiny one does not)
-    assert all(o.ok for o in outcomes) and "relabel" in ds.meta["source"]
-    assert ds.n == sum(o.summary["relabelled_rows"] for o in outcomes)
+    assert "relabel" in ds.meta["source"]
+    assert all(o.summary["switch_step"] is None for o in outcomes)
     for o in outcomes:
         steps, rows = o.summary["steps"], o.summary["relabelled_rows"]
         assert rows == steps or (o.summary["collisions"] and rows < steps)
@@ -228,12 +238,7 @@ def test_relabel_round_keeps_every_pfnn_run_with_the_experts_labels(
 def test_recover_round_records_the_experts_way_out_of_a_pfnn_stall(
     tiny_model: Path, tmp_path: Path
 ) -> None:
-    cfg = DatagenConfig(
-        episodes=2, seed=30, workers=1, handover_model=str(tiny_model), aggregation="recover"
-    )
-    ds, outcomes = generate(cfg, tmp_path / "rc")
-    assert all(o.ok for o in outcomes)
-    assert ds.n == sum(o.summary["relabelled_rows"] + o.summary["recovery_rows"] for o in outcomes)
+    cfg, ds, outcomes = _aggregated(tiny_model, tmp_path / "rc", "recover")
     window = round(cfg.expert.stuck_window_s / cfg.control_period_s)
     switched = [o for o in outcomes if o.summary["switch_step"] is not None]
     assert switched  # the tiny model stalls
