@@ -309,11 +309,11 @@ def _relabel_outcome(
     """Rows of a relabelled PFNN run: its states, the expert's targets, the PFNN's phase.
 
     The PFNN's rows end a few steps after its first obstacle contact. After a recovery
-    handover (``policy.switch_step``) the expert's part is kept if it reached the goal
-    without touching (after 5 steps to get clear), minus its own stuck windows, with the
-    phase running on from the PFNN's to 2 pi as after a handover; if the expert was stuck
-    from the takeover on, the PFNN's stalled window before it goes too (its direct labels
-    are the same stuck reach).
+    handover (``policy.switch_step``) the expert's part is kept if it came within
+    ``policy.min_error_m`` of the goal without touching (after 5 steps to get clear), minus
+    its own stuck windows, with the phase running on from the PFNN's to 2 pi as after a
+    handover; if the expert was stuck from the takeover on, the PFNN's stalled window before
+    it goes too (its direct labels are the same stuck reach).
     """
     summary = res.summary()
     T = len(res.observations)
@@ -340,7 +340,9 @@ def _relabel_outcome(
         if stuck and stuck[0] <= s:
             # the expert was stuck from the takeover on: so were the labels of the stall
             keep[max(0, s - policy.window) : s] = False
-        recovered = bool(res.reached) and first_contact >= s and not contact[s + 5 :].any()
+        # the expert's own part must get there (the PFNN may have passed the goal before)
+        came = min([*res.errors[s + 1 :], res.final_error_m]) < policy.min_error_m
+        recovered = came and first_contact >= s and not contact[s + 5 :].any()
         if recovered:
             n = T - s
             p0 = float(P[s])
