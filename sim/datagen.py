@@ -39,7 +39,7 @@ from robopfnn.controller import (
 )
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError, RobopfnnError
-from sim.expert import ExpertConfig
+from sim.expert import ExpertConfig, stuck_window
 
 log = logging.getLogger(__name__)
 
@@ -76,8 +76,8 @@ class DatagenConfig:
             expert's recovery, which is recorded) or ``"relabel"`` (DAgger proper: the PFNN
             drives the whole episode and every state it visits is labelled with the target the
             expert would command from there; rows end a few steps after a first contact) or
-            ``"recover"`` (relabel, and where the PFNN stalls the expert takes over with its
-            fallback; that recovery is recorded too, :class:`RelabelPolicy`).
+            ``"recover"`` (relabel, and where the PFNN stalls the expert drives on from there,
+            with its own fallbacks; that recovery is recorded too, :class:`RelabelPolicy`).
     """
 
     robot: str = "arm"
@@ -253,7 +253,7 @@ class RelabelPolicy:
         self.expert = expert
         self.recover = recover
         self.min_error_m = min_error_m
-        self.window = max(2, round(expert.cfg.stuck_window_s / expert.dt))
+        self.window = stuck_window(expert.cfg, expert.dt)
         self.labels: list[np.ndarray] = []
         self.phases: list[float] = []
         self.phase_deltas: list[float] = []
@@ -303,6 +303,14 @@ RELABEL_STEPS_AFTER_CONTACT = 5
 """Relabelled rows continue this many steps past the PFNN's first obstacle contact."""
 
 
+def _complete_cycle(P: np.ndarray, Y: np.ndarray, start: int, p0: float) -> None:
+    """Rows ``start..`` are the expert's, after a PFNN that stopped at phase ``p0``: their
+    phase runs on linearly from ``p0`` to 2 pi (``P``, and the increment in ``Y[:, -1]``)."""
+    n = len(P) - start
+    P[start:] = (p0 + (TWO_PI - p0) * np.arange(n) / n).astype(np.float32)
+    Y[start:, -1] = (TWO_PI - p0) / n
+
+
 def _relabel_outcome(
     seed: int, cfg: DatagenConfig, scene: Any, res: Any, policy: RelabelPolicy
 ) -> EpisodeOutcome:
@@ -344,10 +352,7 @@ def _relabel_outcome(
         came = min([*res.errors[s + 1 :], res.final_error_m]) < policy.min_error_m
         recovered = came and first_contact >= s and not contact[s + 5 :].any()
         if recovered:
-            n = T - s
-            p0 = float(P[s])
-            P[s:] = (p0 + (TWO_PI - p0) * np.arange(n) / n).astype(np.float32)
-            Y[s:, -1] = (TWO_PI - p0) / n
+            _complete_cycle(P, Y, s, float(P[s]))
             keep[s:] = True
             keep[[i for i in stuck if i >= s]] = False
     summary["relabelled_rows"] = int(keep[:s].sum())
@@ -432,11 +437,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     stuck = {i - 1 + first for i in policy.expert.stuck_steps}
     keep = np.array([i not in stuck and i >= first for i in range(len(X))])
     if first:
-        # the expert's part completes the PFNN's cycle: phase from where it was to 2 pi
-        T = len(X) - first
-        p0 = float(policy.phase_at_switch)
-        P[first:] = (p0 + (TWO_PI - p0) * np.arange(T) / T).astype(np.float32)
-        Y[first:, -1] = (TWO_PI - p0) / T
+        _complete_cycle(P, Y, first, float(policy.phase_at_switch))
     summary["rows_dropped_stuck"] = int(sum(first <= i < len(X) for i in stuck))
     summary["handover_step"] = first
     summary["fallbacks"] = int(policy.expert.fallbacks)

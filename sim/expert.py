@@ -104,6 +104,11 @@ class ExpertConfig:
     witness_first: bool = False
 
 
+def stuck_window(cfg: ExpertConfig, dt: float) -> int:
+    """Control steps over which the expert judges progress (``cfg.stuck_window_s``, >= 2)."""
+    return max(2, round(cfg.stuck_window_s / dt))
+
+
 class Expert:
     """Collision-avoiding differential-IK reacher for one scene.
 
@@ -297,7 +302,7 @@ class Expert:
         Progress is measured toward the current target: the goal (direct), the next via
         point (via) or the witness configuration (witness, in [rad] scaled by 0.1 m/rad).
         """
-        window = max(2, round(self.cfg.stuck_window_s / self.dt))
+        window = stuck_window(self.cfg, self.dt)
         if self.mode == "path":
             return
         if self.mode == "via" and self.waypoints:

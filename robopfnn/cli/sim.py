@@ -55,8 +55,8 @@ def register(sub: Any) -> None:
         help="with --handover-model: 'handover' records the expert's recovery after the "
         "handover step; 'relabel' (DAgger) lets the PFNN drive the whole episode and labels "
         "every state it visits with the expert's target from there; 'recover' relabels too, "
-        "and where the PFNN stalls the expert takes over with its fallback and that recovery "
-        "is recorded [handover]",
+        "and where the PFNN stalls the expert drives on from there (with its own fallbacks) "
+        "and that recovery is recorded [handover]",
     )
     p.add_argument(
         "--link-points",
