@@ -265,6 +265,26 @@ class FloorRoute:
         self._nodes = nodes
         self._reachable = np.flatnonzero(self._valid & np.isfinite(self._dist))
         self.n_edges = len(r)
+        self._prepare_queries()
+
+    def _prepare_queries(self) -> None:
+        """Per-scene constants of a query from one point (:meth:`_route`), so that it costs a
+        handful of numpy calls: the tangent test and the clipping are linear in the point."""
+        cand = self._reachable
+        pv = self._verts[cand]
+        e_prev = self._verts[self._prev[cand]] - pv
+        e_next = self._verts[self._next[cand]] - pv
+        # cross(q - pv, e) = q . (e_y, -e_x) - cross(pv, e): both tests in one product
+        self._tan_mat = np.concatenate(
+            [np.stack([e_prev[:, 1], -e_prev[:, 0]], 1), np.stack([e_next[:, 1], -e_next[:, 0]], 1)]
+        ).T  # (2, 2R)
+        self._tan_off = np.concatenate([_cross(pv, e_prev), _cross(pv, e_next)])  # (2R,)
+        self._cand_pts = pv
+        self._ends = np.concatenate([pv, self.goal[None]])  # corners, then the goal
+        P, H = self._offset.shape
+        self._flat = self._normal.reshape(P * H, 2).T  # (2, P*H)
+        self._flat_off = self._offset.reshape(P * H)
+        self._ends_n = self._ends @ self._flat  # (R+1, P*H): ends . normals
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
         """``(N,)`` bool: points strictly inside some (shrunk) polygon."""
@@ -277,7 +297,7 @@ class FloorRoute:
         """Polygons containing point ``p`` ``(2,)``."""
         if not self._npoly:
             return np.zeros(0, int)
-        s = np.einsum("phk,k->ph", self._normal, p) - self._offset
+        s = (p @ self._flat - self._flat_off).reshape(self._offset.shape)
         return np.flatnonzero((s < 0).all(axis=1))
 
     def _tangent(self, v: np.ndarray, other: np.ndarray) -> np.ndarray:
@@ -337,26 +357,45 @@ class FloorRoute:
             head.append(q)
         out = np.stack(head)
         lead = float(np.sum(np.linalg.norm(np.diff(out, axis=0), axis=1)))
-        cand = self._reachable
-        if len(cand):
-            cand = cand[self._tangent(cand, np.broadcast_to(q, (len(cand), 2)))]
-        # one clipping pass for the goal (last) and the tangent corners
-        ends = np.concatenate([self._verts[cand], self.goal[None]])
-        clear = self._clear(np.broadcast_to(q, (len(ends), 2)), ends)
+        # tangent corners seen from q, and the goal (last): one clipping pass for all
+        R = len(self._reachable)
+        d = self._ends - q  # (R+1, 2)
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        ab = (q @ self._tan_mat - self._tan_off).reshape(2, R)
+        pick = np.flatnonzero(np.append(ab[0] * ab[1] >= -1e-9 * dist[:R], True))
+        clear = self._clear_from(q, pick)
         if clear[-1]:  # the straight line is the shortest of all
-            return np.concatenate([out, self.goal[None]]), lead + float(
-                np.linalg.norm(self.goal - q)
-            )
-        cand = cand[clear[:-1]]
-        if not len(cand):
+            return np.concatenate([out, self.goal[None]]), lead + float(dist[R])
+        seen = pick[:-1][clear[:-1]]
+        if not len(seen):
             return np.concatenate([out, self.goal[None]]), math.inf
-        cost = np.linalg.norm(self._verts[cand] - q, axis=1) + self._dist[cand]
-        best = int(cand[int(np.argmin(cost))])
+        cost = dist[seen] + self._dist[self._reachable[seen]]
+        i = int(np.argmin(cost))
+        best = int(self._reachable[seen[i]])
         chain = [best]
         goal_node = len(self._nodes) - 1
         while chain[-1] != goal_node:
             chain.append(int(self._pred[chain[-1]]))
-        return np.concatenate([out, self._nodes[chain]]), lead + float(cost.min())
+        return np.concatenate([out, self._nodes[chain]]), lead + float(cost[i])
+
+    def _clear_from(self, q: np.ndarray, pick: np.ndarray) -> np.ndarray:
+        """:meth:`_clear` for the segments from one point ``q`` to the query ends ``pick``
+        (indices into the corners-then-goal array), from the per-scene products."""
+        if not self._npoly:
+            return np.ones(len(pick), bool)
+        qn = q @ self._flat  # (P*H,)
+        na = qn - self._flat_off
+        nd = self._ends_n[pick] - qn  # (N, P*H)
+        P, H = self._offset.shape
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -na / nd
+        t = t.reshape(len(pick), P, H)
+        nd = nd.reshape(len(pick), P, H)
+        enter = np.where(nd < 0, t, -np.inf).max(axis=2)
+        leave = np.where(nd > 0, t, np.inf).min(axis=2)
+        parallel_out = ((nd == 0) & (na.reshape(P, H) >= 0)).any(axis=2)
+        hits = (np.minimum(leave, 1.0) > np.maximum(enter, 0.0)) & ~parallel_out
+        return np.asarray(~hits.any(axis=1))
 
     def _push_out(self, q: np.ndarray, k: int) -> np.ndarray:
         m = len(self.polygons[k])
@@ -458,13 +497,16 @@ def _cut(pts: np.ndarray, length: float) -> np.ndarray:
 def _along(pts: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """Points ``(n, 2)`` at arc lengths ``s`` ``(n,)`` along polyline ``pts`` and the heading
     [rad] of the segment each lies on (None for a polyline of zero length)."""
-    d = np.diff(pts, axis=0)
-    seg = np.linalg.norm(d, axis=1)
+    d = pts[1:] - pts[:-1]
+    seg = np.sqrt(np.einsum("ij,ij->i", d, d))
+    start = pts[:-1]
     keep = seg > 1e-12
-    if not keep.any():
-        return np.repeat(pts[:1], len(s), axis=0), None
-    start, d, seg = pts[:-1][keep], d[keep], seg[keep]
+    if not keep.all():
+        if not keep.any():
+            return np.repeat(pts[:1], len(s), axis=0), None
+        start, d, seg = start[keep], d[keep], seg[keep]
     cum = np.concatenate([[0.0], np.cumsum(seg)])
-    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
-    frac = np.clip((s - cum[k]) / seg[k], 0.0, 1.0)
-    return start[k] + frac[:, None] * d[k], np.arctan2(d[k, 1], d[k, 0])
+    k = np.minimum(np.maximum(np.searchsorted(cum, s, side="right") - 1, 0), len(seg) - 1)
+    frac = np.minimum(np.maximum((s - cum[k]) / seg[k], 0.0), 1.0)
+    dk = d[k]
+    return start[k] + frac[:, None] * dk, np.arctan2(dk[:, 1], dk[:, 0])

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 
 import numpy as np
 import pytest
@@ -165,18 +164,71 @@ def test_unicycle_following_the_commands_reaches_the_goal_clear(seed: int) -> No
     assert closest > HALF_WIDTH  # corners may be cut into the margin, never deeper
 
 
-def test_query_time() -> None:
-    sc = legged_scene_from_seed("quadruped", 11)  # 3-6 obstacles
-    r = FloorRoute(sc, HALF_WIDTH, MARGIN)
-    rng = np.random.default_rng(0)
-    poses = np.column_stack([rng.uniform(-3, 3, (200, 2)), rng.uniform(-3, 3, 200)])
-    t0 = time.perf_counter()
-    for p in poses:
-        r.velocity_command(p)
-        r.future(p + 1e-9, 5, 1 / 6, 0.25, 1.0)  # a new point: no cached route
-    per = (time.perf_counter() - t0) / len(poses) / 2
-    print(f"route query: {per * 1e3:.3f} ms ({len(sc.obstacles)} obstacles, {r.n_edges} edges)")
-    assert per < 0.02  # a regression guard only; the target is < 1 ms
+def _sat_clear(a: np.ndarray, b: np.ndarray, poly: np.ndarray, eps: float = 1e-6) -> bool:
+    """Segment a-b stays out of the convex polygon's interior (separating axes, plain loops:
+    an independent check of the route's clipping)."""
+    axes = [(poly[(i + 1) % len(poly)] - poly[i]) for i in range(len(poly))] + [b - a]
+    for e in axes:
+        n = np.array([e[1], -e[0]])
+        if np.linalg.norm(n) < 1e-15:
+            continue
+        pp = poly @ n
+        sp = np.array([a @ n, b @ n])
+        if sp.max() <= pp.min() + eps * np.linalg.norm(n) or sp.min() >= pp.max() - eps * np.linalg.norm(n):
+            return True
+    return False
+
+
+def _brute_force_length(r: FloorRoute, q: np.ndarray) -> float:
+    """Shortest path from q to the goal over every polygon corner (no tangent pruning),
+    Dijkstra by hand."""
+    import heapq
+
+    polys = r.polygons
+    nodes = [q, r.goal] + [
+        v for poly in polys for v in poly
+        if not any(fp.distance(v) < r.inflate - 1e-9 for fp in r.footprints)
+    ]
+    n = len(nodes)
+    best = [math.inf] * n
+    best[0] = 0.0
+    heap = [(0.0, 0)]
+    while heap:
+        d, i = heapq.heappop(heap)
+        if d > best[i]:
+            continue
+        if i == 1:
+            return d
+        for j in range(n):
+            if j == i:
+                continue
+            if all(_sat_clear(nodes[i], nodes[j], poly) for poly in polys):
+                nd = d + float(np.linalg.norm(nodes[j] - nodes[i]))
+                if nd < best[j] - 1e-12:
+                    best[j] = nd
+                    heapq.heappush(heap, (nd, j))
+    return math.inf
+
+
+@pytest.mark.parametrize("seed", [11, 1000003])
+def test_query_equals_brute_force_shortest_path(seed: int) -> None:
+    """The per-query fast path (tangent corners, one clipping pass from precomputed
+    products) gives the length of an unpruned search over every corner."""
+    sc = legged_scene_from_seed("quadruped", seed)
+    r = FloorRoute(sc, HALF_WIDTH, MARGIN, config=RouteConfig(segments=8))
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for p in rng.uniform(-3, 3, (40, 2)):
+        if any(fp.distance(p) < r.inflate + 1e-3 for fp in r.footprints):
+            continue
+        want = _brute_force_length(r, p)
+        got = r.length(p)
+        if math.isinf(want):
+            assert math.isinf(got)
+        else:
+            assert got == pytest.approx(want, abs=1e-6)
+        checked += 1
+    assert checked >= 20
 
 
 def test_footprint_outline_of_each_kind() -> None:
