@@ -120,8 +120,10 @@ WALKERS: dict[str, Walker] = {
     # the quadruped's trot walked every tested rate from 25 to 250 Hz; 50 Hz halves the PFNN's
     # cost against the expert's own 100 Hz (bench_quadruped_expert)
     "quadruped": Walker(QuadrupedExpert, QuadrupedExpertConfig, 0.02, 0.25, 1.0),
-    # the biped's OP3-style walk is tuned at 125 Hz (bench_biped_expert)
-    "biped": Walker(BipedExpert, BipedExpertConfig, 0.008, 0.12, 0.3),
+    # the biped's OP3-style walk was tuned at 125 Hz and walks as well at 50 Hz (speed within
+    # 1.1 %, turns 0.27 of 0.3 rad/s, no fall; bench_biped_expert --period 0.02): 50 Hz gives
+    # the PFNN 30 steps per 0.6 s cycle at 40 % of the 125 Hz cost
+    "biped": Walker(BipedExpert, BipedExpertConfig, 0.02, 0.12, 0.3),
 }
 
 
