@@ -10,8 +10,9 @@ the PFNN input built from them (:func:`sim.legged.features.legged_input`). The p
 expert's gait clock, exactly (0 at the front-left touchdown).
 
 Judge: the base's distance on the floor to the goal; obstacle contacts; a fall when the trunk's
-up axis tilts below ``z = 0.5``, the trunk drops below 40 % of its standing height, or the
-trunk or a thigh touches the floor.
+up axis tilts below the walker's ``fall_up_z`` (quadruped 0.5, biped 0.85), the trunk drops
+below 40 % of its standing height, or a body that must stay off the floor touches it (the
+quadruped: trunk or a thigh; the biped: anything but the feet).
 """
 
 from __future__ import annotations
@@ -60,8 +61,6 @@ from sim.legged.scenes import (
 from sim.robot import load_model, robot_info
 from sim.task import Stage, Task, Verdict, register
 
-FALL_UP_Z = 0.5
-"""The trunk has fallen when its up axis' world z drops below this."""
 FALL_HEIGHT_FRACTION = 0.4
 """... or when the trunk is lower than this fraction of its standing height."""
 ROUTE_MARGIN_M = 0.10
@@ -103,6 +102,9 @@ class Walker:
         control_period_s: Control period of the expert and the PFNN [s].
         max_speed: Forward speed limit [m/s] (route commands and future trajectory).
         max_yaw_rate: Turn rate limit [rad/s].
+        fall_up_z: The robot has fallen when its base's up axis' world z drops below this.
+        feet_only: Whether any body but the feet on the floor is a fall (else only the base
+            and the thighs).
     """
 
     make_expert: Callable[[mujoco.MjModel, Any, float], GaitExpert]
@@ -110,6 +112,8 @@ class Walker:
     control_period_s: float
     max_speed: float
     max_yaw_rate: float
+    fall_up_z: float = 0.5
+    feet_only: bool = False
 
     def period_s(self) -> float:
         """The default gait's cycle [s]."""
@@ -123,7 +127,7 @@ WALKERS: dict[str, Walker] = {
     # the biped's OP3-style walk was tuned at 125 Hz and walks as well at 50 Hz (speed within
     # 1.1 %, turns 0.27 of 0.3 rad/s, no fall; bench_biped_expert --period 0.02): 50 Hz gives
     # the PFNN 30 steps per 0.6 s cycle at 40 % of the 125 Hz cost
-    "biped": Walker(BipedExpert, BipedExpertConfig, 0.02, 0.12, 0.3),
+    "biped": Walker(BipedExpert, BipedExpertConfig, 0.02, 0.12, 0.3, 0.85, True),
 }
 
 
@@ -255,8 +259,8 @@ class LeggedStage(Stage[LeggedObservation]):
         )
         self.goal_xy = np.asarray(scene.goal[:2], dtype=float)
         self.classes = GeomClasses(model)
-        self._fallen_geoms = _fall_geoms(model, self.info.base_body)
         self._feet = frozenset(self.spec.foot_geoms)
+        self._fallen_geoms = _fall_geoms(model, self.info.base_body, self._feet, walker.feet_only)
         self.standing_z = _standing_height(model, self.spec.base_body)
         self.history = BaseHistory(0.02, self.features.window_s)
         self._input_names = legged_input_layout(self.spec.n_joints, self.features).names
@@ -320,7 +324,7 @@ class LeggedStage(Stage[LeggedObservation]):
             obstacle_contact=obstacle,
             floor_contact=floor,
             self_contact=selfc,
-            fell=bool(fallen or up_z < FALL_UP_Z or low),
+            fell=bool(fallen or up_z < self.walker.fall_up_z or low),
         )
 
     def expert(self, settings: EpisodeSettings, config: Any = None) -> LeggedExpertPolicy:
@@ -413,12 +417,18 @@ class LeggedStage(Stage[LeggedObservation]):
         return {"track_body": self.info.base_body, "distance": 2.2, "elevation": -65.0}
 
 
-def _fall_geoms(model: mujoco.MjModel, base_body: str) -> frozenset[int]:
-    """Geoms of the trunk and the thighs: touching the floor with them is a fall."""
+def _fall_geoms(
+    model: mujoco.MjModel, base_body: str, feet: frozenset[int], feet_only: bool
+) -> frozenset[int]:
+    """Robot geoms whose touching the floor is a fall: every one but the feet
+    (``feet_only``), or those of the trunk and the thighs."""
     out = set()
     for g in range(model.ngeom):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g])) or ""
-        if name == base_body or "thigh" in name:
+        body = int(model.geom_bodyid[g])
+        if body == 0 or g in feet:
+            continue
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+        if feet_only or name == base_body or "thigh" in name:
             out.add(g)
     return frozenset(out)
 
