@@ -174,7 +174,8 @@ def _sat_clear(a: np.ndarray, b: np.ndarray, poly: np.ndarray, eps: float = 1e-6
             continue
         pp = poly @ n
         sp = np.array([a @ n, b @ n])
-        if sp.max() <= pp.min() + eps * np.linalg.norm(n) or sp.min() >= pp.max() - eps * np.linalg.norm(n):
+        tol = eps * np.linalg.norm(n)
+        if sp.max() <= pp.min() + tol or sp.min() >= pp.max() - tol:
             return True
     return False
 
