@@ -25,13 +25,24 @@ robot. Layout (every cost is a pair: stage 1, stage 2 of the IK, see :mod:`sim.r
     anchor = "UpperArm_R"              # optional: measure from this mocap joint ...
     anchor_frame = "upper_arm"         # ... placed where this robot frame sits (default: root)
     contact = "Foot_L"                 # optional: the clip contact column that locks it
+    lock = "position"                  # position: a locked frame's point is pinned; pose:
+                                       # also its orientation, held flat at its heading
     scale = 0.8                        # optional: overrides the limb-length scale
+
+    [[site]]                           # optional: frames the map adds to the robot model
+    name = "left_hand"                 # (a hand at the end of a forearm with no site)
+    body = "left_forearm"
+    pos = [0.0, 0.0, -0.087]           # in the body's frame [m]
 
 A fixed-base robot's workspace is not the subject's: a human hand hangs below the shoulder,
 where an arm standing on a table has its base. ``workspace`` fits the subject's reach into a
 ball the robot reaches everywhere: the root joint goes to ``center`` and every offset is
 scaled by ``radius`` over the longest mocap chain of the targets (one scale for all, so the
 limb keeps its shape); without it, each target has its own limb-length scale.
+
+``[[site]]`` tables add frames to the robot without editing its MJCF:
+:func:`replay_model` compiles the robot's scene with them (sites carry no mass and collide
+with nothing, so the physics is unchanged).
 
 Loading checks the file's own consistency (:func:`load_map`); :func:`check_skeleton` and
 :func:`check_robot` check it against a clip's joints and a robot model, each naming everything
@@ -54,9 +65,11 @@ from robopfnn.errors import ConfigError
 
 FrameType = Literal["body", "site", "geom"]
 Heading = Literal["per_frame", "initial"]
+Lock = Literal["position", "pose"]
 
 FRAME_TYPES: tuple[str, ...] = ("body", "site", "geom")
 HEADINGS: tuple[str, ...] = ("per_frame", "initial")
+LOCKS: tuple[str, ...] = ("position", "pose")
 MAP_SUFFIXES: tuple[str, ...] = (".toml", ".json")
 
 
@@ -77,6 +90,8 @@ class Target:
         anchor: Mocap joint the offset is measured from (default: the root's).
         anchor_frame: Robot frame where the anchor sits (default: the root's).
         contact: Clip contact column locking the target in stance, or None.
+        lock: What a stance lock pins: ``"position"`` (the frame's point) or ``"pose"``
+            (point and orientation, the latter flat at the frame's heading).
         scale: Fixed scale [-]; None: robot chain length over mocap chain length.
     """
 
@@ -88,7 +103,23 @@ class Target:
     anchor: str | None = None
     anchor_frame: str | None = None
     contact: str | None = None
+    lock: Lock = "position"
     scale: float | None = None
+
+
+@dataclass(frozen=True)
+class Site:
+    """A frame the map adds to the robot.
+
+    Attributes:
+        name: Site name (must not exist in the model).
+        body: Body carrying it.
+        pos: ``(3,)`` position in the body's frame [m].
+    """
+
+    name: str
+    body: str
+    pos: tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -103,6 +134,7 @@ class RetargetMap:
         heading: ``"per_frame"`` or ``"initial"``.
         posture_cost: Cost of the pull toward the home pose [-].
         workspace: ``(center (3,), radius)`` [m] of a fixed-base robot's reach ball, or None.
+        sites: Frames the map adds to the robot model.
         source: File it came from (for messages).
     """
 
@@ -113,6 +145,7 @@ class RetargetMap:
     heading: Heading = "per_frame"
     posture_cost: float = 0.01
     workspace: tuple[tuple[float, float, float], float] | None = None
+    sites: tuple[Site, ...] = ()
     source: str = "<map>"
 
     def mocap_joints(self) -> tuple[str, ...]:
@@ -161,11 +194,14 @@ def load_map(path: str | Path) -> RetargetMap:
     return parse_map(doc, str(path))
 
 
-_TOP_KEYS = {"robot", "skeleton", "heading", "posture_cost", "workspace", "root", "target"}
+_TOP_KEYS = {
+    "robot", "skeleton", "heading", "posture_cost", "workspace", "root", "target", "site",
+}  # fmt: skip
 _TARGET_KEYS = {
     "mocap", "frame", "frame_type", "position_cost", "orientation_cost", "anchor",
-    "anchor_frame", "contact", "scale",
+    "anchor_frame", "contact", "lock", "scale",
 }  # fmt: skip
+_SITE_KEYS = {"name", "body", "pos"}
 
 
 def parse_map(doc: Mapping[str, Any], source: str = "<map>") -> RetargetMap:
@@ -189,7 +225,16 @@ def parse_map(doc: Mapping[str, Any], source: str = "<map>") -> RetargetMap:
     twice = sorted({f for f in frames if frames.count(f) > 1})
     if twice:
         raise MapError(f"{source}: robot frame(s) {', '.join(twice)} driven by two targets")
+    raw_sites = doc.get("site", [])
+    if not isinstance(raw_sites, list):
+        raise MapError(f"{source}: 'site' must be a list of tables ([[site]])")
+    sites = tuple(_site(d, source, f"site {k + 1}") for k, d in enumerate(raw_sites))
+    names = [st.name for st in sites]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise MapError(f"{source}: site(s) {', '.join(twice)} added twice")
     return RetargetMap(
+        sites=sites,
         workspace=_workspace(doc["workspace"], source) if "workspace" in doc else None,
         robot=_text(doc["robot"], source, "robot"),
         skeleton=_text(doc["skeleton"], source, "skeleton"),
@@ -229,20 +274,35 @@ def _pair(v: Any, source: str, what: str) -> tuple[float, float]:
     return (_number(v[0], source, what), _number(v[1], source, what))
 
 
+def _vector3(v: Any, source: str, what: str) -> tuple[float, float, float]:
+    ok = isinstance(v, list) and len(v) == 3 and all(
+        isinstance(x, int | float) and not isinstance(x, bool) and abs(x) < 1e3 for x in v
+    )
+    if not ok:
+        raise MapError(f"{source}: {what} must be [x, y, z] in metres, got {v!r}")
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _site(doc: Any, source: str, where: str) -> Site:
+    if not isinstance(doc, Mapping):
+        raise MapError(f"{source}: {where} must be a table")
+    _no_unknown(doc, _SITE_KEYS, source, where)
+    for key in ("name", "body"):
+        if key not in doc:
+            raise MapError(f"{source}: {where} has no {key!r}")
+    return Site(
+        name=_text(doc["name"], source, f"{where} name"),
+        body=_text(doc["body"], source, f"{where} body"),
+        pos=_vector3(doc.get("pos", [0.0, 0.0, 0.0]), source, f"{where} pos"),
+    )
+
+
 def _workspace(doc: Any, source: str) -> tuple[tuple[float, float, float], float]:
     if not isinstance(doc, Mapping) or set(doc) != {"center", "radius"}:
         raise MapError(f"{source}: workspace must be {{center = [x, y, z], radius = r}}")
-    c = doc["center"]
-    if (
-        not isinstance(c, list)
-        or len(c) != 3
-        or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and abs(v) < 1e3 for v in c
-        )
-    ):
-        raise MapError(f"{source}: workspace center must be [x, y, z] in metres, got {c!r}")
+    c = _vector3(doc["center"], source, "workspace center")
     r = _number(doc["radius"], source, "workspace radius", positive=True)
-    return (float(c[0]), float(c[1]), float(c[2])), r
+    return c, r
 
 
 def _target(doc: Any, source: str, where: str) -> Target:
@@ -257,6 +317,9 @@ def _target(doc: Any, source: str, where: str) -> Target:
         raise MapError(
             f"{source}: {where} frame_type {frame_type!r}, expected one of {', '.join(FRAME_TYPES)}"
         )
+    lock = doc.get("lock", "position")
+    if lock not in LOCKS:
+        raise MapError(f"{source}: {where} lock {lock!r}, expected one of {', '.join(LOCKS)}")
     opt = {k: _text(doc[k], source, f"{where} {k}") if k in doc else None
            for k in ("anchor", "anchor_frame", "contact")}  # fmt: skip
     scale = doc.get("scale")
@@ -271,6 +334,7 @@ def _target(doc: Any, source: str, where: str) -> Target:
         anchor=opt["anchor"],
         anchor_frame=opt["anchor_frame"],
         contact=opt["contact"],
+        lock=lock,
         scale=None if scale is None else _number(scale, source, f"{where} scale", positive=True),
     )
 
@@ -319,3 +383,28 @@ def check_robot(rmap: RetargetMap, model: mujoco.MjModel, robot: str) -> None:
         raise MapError(
             f"map {rmap.source} names robot frame(s) {robot!r} lacks: {', '.join(missing)}"
         )
+
+
+def replay_model(robot: str, rmap: RetargetMap) -> mujoco.MjModel:
+    """The scene of ``robot`` compiled with the map's ``[[site]]`` frames added.
+
+    Raises :class:`MapError` naming a site whose body the robot lacks or whose name it
+    already uses.
+    """
+    from sim.robot import robot_spec
+
+    spec = robot_spec(robot)
+    if not rmap.sites:
+        return spec.compile()
+    bodies = {b.name for b in spec.bodies}
+    have = {s.name for s in spec.sites}
+    bad = [f"{s.name} (no body {s.body!r})" for s in rmap.sites if s.body not in bodies]
+    bad += [f"{s.name} (the robot has one)" for s in rmap.sites if s.name in have]
+    if bad:
+        raise MapError(f"map {rmap.source} cannot add site(s) to {robot!r}: {', '.join(bad)}")
+    for s in rmap.sites:
+        site = spec.body(s.body).add_site()
+        site.name = s.name
+        site.pos = list(s.pos)
+        site.group = 5  # hidden, as the robots' own frame sites
+    return spec.compile()

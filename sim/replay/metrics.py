@@ -75,6 +75,8 @@ def kinematic_metrics(rc: RetargetedClip) -> dict[str, Any]:
         "frames": len(rc.qpos),
         "duration_s": float(rc.t_s[-1]),
         "qp_failures": rc.qp_failures,
+        "ik_steps": rc.ik_steps,
+        "pin_releases": rc.pin_releases,
     }
     info = robot_info(rc.robot)
     if info.floating:

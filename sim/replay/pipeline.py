@@ -38,6 +38,8 @@ class RetargetedClip:
         speed: Playback speed factor the times include [-].
         qp_failures: IK steps without a QP solution.
         floor_shift_m: Height added to the base to put the lowest stance foot on the floor [m].
+        ik_steps: IK steps taken.
+        pin_releases: IK steps on which stance pins were held softly.
     """
 
     robot: str
@@ -48,6 +50,8 @@ class RetargetedClip:
     speed: float
     qp_failures: int
     floor_shift_m: float
+    ik_steps: int = 0
+    pin_releases: int = 0
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -99,7 +103,8 @@ def retarget_clip(
     v = np.array([joint_speeds.get(n, np.inf) for n in names])
     q = qpos[:, model.jnt_qposadr[model.actuator_trnid[:, 0]]]
     t_s = stretched_times(q, 1.0 / (clip.fps * speed), v)
-    return RetargetedClip(robot, model, qpos, t_s, traj, speed, result.qp_failures, shift)
+    return RetargetedClip(robot, model, qpos, t_s, traj, speed, result.qp_failures, shift,
+                          result.ik_steps, result.pin_releases)  # fmt: skip
 
 
 def lowest_points(model: mujoco.MjModel, qpos: np.ndarray, geoms: tuple[str, ...]) -> np.ndarray:

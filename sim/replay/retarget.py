@@ -29,8 +29,9 @@ import numpy as np
 
 from robopfnn.errors import ConfigError
 from robopfnn.params import check_fields, param
-from sim.env import GeomClasses
+from sim.replay.collision import CollisionLimit, floor_pairs, self_collision_pairs
 from sim.replay.maps import RetargetMap, check_robot
+from sim.replay.pins import PointPin, pin_pose_here, pose_pin
 from sim.replay.targets import TargetTrajectory
 from sim.robot import actuated_joint_names, home_key_id
 
@@ -48,6 +49,9 @@ class RetargetConfig:
         damping: Levenberg-Marquardt damping of the QP [-].
         collision_margin_m: Smallest distance kept between robot collision geoms [m].
         collision_detection_m: Distance under which a geom pair enters the QP [m].
+        touchdown_iterations: Extra IK steps (each one more step of time) to bring a foot
+            that touches down onto its lock.
+        lock_tolerance_m: Distance from its lock at which a landing foot is pinned [m].
     """
 
     stage1_iterations: int = param(2, "IK steps of the orientation stage per frame", ge=0, le=50)
@@ -56,8 +60,12 @@ class RetargetConfig:
                                le=100)  # fmt: skip
     damping: float = param(1e-3, "damping of the IK QP", ge=0, le=10)
     collision_margin_m: float = param(0.005, "distance kept between robot geoms [m]", ge=0, le=0.1)
-    collision_detection_m: float = param(0.02, "geom pairs nearer than this enter the IK [m]",
+    collision_detection_m: float = param(0.05, "geom pairs nearer than this enter the IK [m]",
                                          gt=0, le=0.5)  # fmt: skip
+    touchdown_iterations: int = param(20, "extra IK steps to land a foot on its stance lock",
+                                      ge=0, le=200)  # fmt: skip
+    lock_tolerance_m: float = param(0.002, "a landing foot this near its lock is pinned [m]",
+                                    gt=0, le=0.1)  # fmt: skip
 
     def __post_init__(self) -> None:
         check_fields(self, "retarget")
@@ -71,11 +79,15 @@ class RetargetResult:
         qpos: ``(F, nq)`` configurations, one per clip frame.
         fps: Frames per second of the clip.
         qp_failures: IK steps whose QP had no solution (the step was skipped).
+        ik_steps: IK steps taken in all.
+        pin_releases: IK steps on which the stance pins had to be held softly.
     """
 
     qpos: np.ndarray
     fps: float
     qp_failures: int
+    ik_steps: int = 0
+    pin_releases: int = 0
 
 
 def servo_range_model(model: mujoco.MjModel) -> mujoco.MjModel:
@@ -89,34 +101,6 @@ def servo_range_model(model: mujoco.MjModel) -> mujoco.MjModel:
             out.jnt_range[j] = (max(lo, out.jnt_range[j, 0]), min(hi, out.jnt_range[j, 1]))
             out.jnt_limited[j] = 1
     return out
-
-
-def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
-    """Robot collision geom pairs MuJoCo would test for contact: contype/conaffinity match,
-    different bodies, not parent and child, not excluded in the MJCF, and apart at home."""
-    geoms = [int(g) for g in GeomClasses(model).robot]
-    body = model.geom_bodyid
-    parent = model.body_parentid
-    excluded = set(int(s) for s in model.exclude_signature)
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, home_key_id(model))
-    mujoco.mj_forward(model, data)
-    pairs = []
-    for i, a in enumerate(geoms):
-        for b in geoms[i + 1 :]:
-            ba, bb = int(body[a]), int(body[b])
-            if ba == bb or parent[ba] == bb or parent[bb] == ba:
-                continue
-            if not (model.geom_contype[a] & model.geom_conaffinity[b]
-                    or model.geom_contype[b] & model.geom_conaffinity[a]):  # fmt: skip
-                continue
-            lo, hi = min(ba, bb), max(ba, bb)
-            if (lo << 16) + hi in excluded:
-                continue
-            if mujoco.mj_geomDistance(model, data, a, b, 0.05, None) <= 0:
-                continue  # touching at home: a limit there would make the QP infeasible
-            pairs.append((a, b))
-    return pairs
 
 
 class Retargeter:
@@ -164,17 +148,33 @@ class Retargeter:
         pairs = self_collision_pairs(self.model)
         self.limits: list[mink.Limit] = [mink.ConfigurationLimit(self.model)]
         if pairs:
-            self.limits.append(mink.CollisionAvoidanceLimit(
+            self.limits.append(CollisionLimit(
                 self.model, geom_pairs=[([a], [b]) for a, b in pairs],
                 minimum_distance_from_collisions=self.cfg.collision_margin_m,
                 collision_detection_distance=self.cfg.collision_detection_m,
             ))  # fmt: skip
+        floor = floor_pairs(self.model) if self.floating else []
+        if floor:  # no part of a standing robot below the floor, whatever the clip's feet do
+            self.limits.append(CollisionLimit(
+                self.model, geom_pairs=[([a], [b]) for a, b in floor],
+                minimum_distance_from_collisions=-_FLOOR_GIVE_M,
+                collision_detection_distance=self.cfg.collision_detection_m,
+            ))  # fmt: skip
+        self._no_speed_limits = list(self.limits)
         if self.joint_speeds:
             self.limits.append(mink.VelocityLimit(self.model, self.joint_speeds))
+        self._lockable = [k for k, t in enumerate(rmap.targets) if t.contact is not None]
+        self._pins = {k: PointPin(self.model, rmap.targets[k].frame, rmap.targets[k].frame_type)
+                      for k in self._lockable}  # fmt: skip
+        self._pose_pins = {k: pose_pin(rmap.targets[k].frame, rmap.targets[k].frame_type)
+                           for k in self._lockable if rmap.targets[k].lock == "pose"}  # fmt: skip
+        self._stats = _Stats()
 
-    def _stage_tasks(self, stage: int) -> list[mink.Task]:
+    def _stage_tasks(self, stage: int, pinned: set[int]) -> list[mink.Task]:
+        """Soft tasks of a stage; pinned targets are constraints instead and left out."""
         tasks: list[mink.Task] = [self.posture]
-        specs = [*zip(self.rmap.targets, self.tasks, strict=True)]
+        specs = [(t, task) for k, (t, task) in enumerate(zip(self.rmap.targets, self.tasks,
+                                                              strict=True)) if k not in pinned]
         if self.floating:
             specs.append((self.rmap.root, self.root_task))
         for spec, task in specs:
@@ -191,7 +191,13 @@ class Retargeter:
         self.root_task.set_target(_se3(traj.root_rotation[f], traj.root_position[f]))
 
     def retarget(self, traj: TargetTrajectory, progress: bool = False) -> RetargetResult:
-        """Joint configurations ``(F, nq)`` following ``traj``; ``progress`` shows a bar."""
+        """Joint configurations ``(F, nq)`` following ``traj``; ``progress`` shows a bar.
+
+        Stance feet: on the frame a locked target touches down it is driven onto its lock
+        (with up to ``touchdown_iterations`` extra IK steps, so a frame the servos cannot
+        follow in time is stretched rather than the foot landing short); from the next frame
+        on it is pinned where it landed (:mod:`sim.replay.pins`) until it lifts off.
+        """
         from tqdm import tqdm
 
         q0 = self.q_home.copy()
@@ -202,36 +208,128 @@ class Retargeter:
         out = np.empty((traj.n_frames, self.model.nq))
         iters = (self.cfg.stage1_iterations, self.cfg.stage2_iterations)
         dt = self.cfg.max_stretch / traj.fps / sum(iters)  # per IK step, so a frame's budget
-        failures = 0
+        self._stats = _Stats()
+        pinned: set[int] = set()
         frames = tqdm(range(traj.n_frames), desc="retarget", unit="frame", disable=not progress,
                       leave=False)  # fmt: skip
         for f in frames:
             self._set_targets(traj, f)
+            locked = traj.locked[f]
+            pinned &= {k for k in pinned if locked[k]}  # lifted off: free again
+            landing = [k for k in self._lockable if locked[k] and k not in pinned]
             if f == 0:  # the way from home to the first pose is no part of the clip: no speed
-                failures += self._solve(_FIRST_FRAME_ITERATIONS, dt, self.limits[:-1]
-                                        if self.joint_speeds else self.limits)  # fmt: skip
+                self._solve(_FIRST_FRAME_ITERATIONS, dt, self._no_speed_limits, pinned)
             else:
-                failures += self._solve(iters, dt, self.limits)
+                self._solve(iters, dt, self.limits, pinned)
+            if landing:
+                self._land(traj, f, landing, dt, pinned)
+            for k in landing:
+                self._pin_here(k)
+                pinned.add(k)
             out[f] = self.conf.q
-        if failures:
-            log.warning("%d IK steps had no QP solution and were skipped", failures)
-        return RetargetResult(qpos=out, fps=traj.fps, qp_failures=failures)
+        st = self._stats
+        if st.failures:
+            log.warning("%d IK steps had no QP solution and were skipped", st.failures)
+        return RetargetResult(qpos=out, fps=traj.fps, qp_failures=st.failures,
+                              ik_steps=st.steps, pin_releases=st.releases)  # fmt: skip
 
-    def _solve(self, iters: tuple[int, int], dt: float, limits: list[mink.Limit]) -> int:
-        """Run both stages on the current targets; returns the QP failures."""
-        failures = 0
+    def _land(self, traj: TargetTrajectory, f: int, landing: list[int], dt: float,
+              pinned: set[int]) -> None:  # fmt: skip
+        """Extra position steps until every landing target is on its lock."""
+        limits = self._no_speed_limits if f == 0 else self.limits
+        for _ in range(self.cfg.touchdown_iterations):
+            far = [k for k in landing
+                   if np.linalg.norm(self._pins[k].position(self.conf) - traj.positions[f, k])
+                   > self.cfg.lock_tolerance_m]  # fmt: skip
+            if not far:
+                return
+            if self._step(self._stage_tasks(1, pinned), dt, limits, pinned) < _CONVERGED_RAD:
+                return
+
+    def _pin_here(self, k: int) -> None:
+        pin = self._pins[k]
+        pin.pin_here(self.conf)
+        if k in self._pose_pins:
+            pin_pose_here(self._pose_pins[k], self.conf)
+
+    def _constraints(self, pinned: set[int]) -> list[mink.Task]:
+        return [self._pose_pins.get(k, self._pins[k]) for k in sorted(pinned)]
+
+    def _step(self, tasks: list[mink.Task], dt: float, limits: list[mink.Limit],
+              pinned: set[int]) -> float:  # fmt: skip
+        """One IK step; returns its largest joint change [rad] (0 when it failed)."""
+        self._stats.steps += 1
+        cons = self._constraints(pinned)
+        try:
+            v = mink.solve_ik(self.conf, tasks, dt, "daqp", damping=self.cfg.damping,
+                              limits=limits, constraints=cons or None)  # fmt: skip
+        except mink.NoSolutionFound:
+            v = self._step_fallback(tasks, dt, limits, cons) if cons else None
+            if v is None:
+                self._stats.failures += 1
+                return 0.0
+        self.conf.integrate_inplace(v, dt)
+        return float(np.max(np.abs(v))) * dt
+
+    def _step_fallback(self, tasks: list[mink.Task], dt: float, limits: list[mink.Limit],
+                       cons: list[mink.Task]) -> np.ndarray | None:  # fmt: skip
+        """A step the pins made infeasible: first with the collision limits relaxed (two
+        pinned feet side by side, which the pins' drift correction moves by 1e-5 m), then
+        with the pins held as heavy soft tasks (a pinned leg at its range)."""
+        colliders = [lim for lim in limits if isinstance(lim, CollisionLimit)]
+        for lim in colliders:
+            lim.relaxed = True
+        try:
+            return mink.solve_ik(self.conf, tasks, dt, "daqp", damping=self.cfg.damping,
+                                 limits=limits, constraints=cons)  # fmt: skip
+        except mink.NoSolutionFound:
+            pass
+        finally:
+            for lim in colliders:
+                lim.relaxed = False
+        self._stats.releases += 1
+        try:
+            return mink.solve_ik(self.conf, [*tasks, *_heavy(cons)], dt, "daqp",
+                                 damping=self.cfg.damping, limits=limits)  # fmt: skip
+        except mink.NoSolutionFound:
+            return None
+
+    def _solve(self, iters: tuple[int, int], dt: float, limits: list[mink.Limit],
+               pinned: set[int]) -> None:  # fmt: skip
+        """Run both stages on the current targets, each until its steps stop moving."""
         for stage in (0, 1):
-            tasks = self._stage_tasks(stage)  # the tasks are shared: costs set per stage
+            tasks = self._stage_tasks(stage, pinned)  # the tasks are shared: costs per stage
             for _ in range(iters[stage]):
-                try:
-                    v = mink.solve_ik(self.conf, tasks, dt, "daqp", damping=self.cfg.damping,
-                                      limits=limits)  # fmt: skip
-                except mink.NoSolutionFound:
-                    failures += 1
-                    continue
-                self.conf.integrate_inplace(v, dt)
-        return failures
+                if self._step(tasks, dt, limits, pinned) < _CONVERGED_RAD:
+                    break
 
+
+@dataclass
+class _Stats:
+    steps: int = 0
+    failures: int = 0
+    releases: int = 0
+
+
+def _heavy(pins: list[mink.Task]) -> list[mink.Task]:
+    """Pins as soft tasks of high cost (copies: the pins keep their own cost)."""
+    out = []
+    for p in pins:
+        q = copy.copy(p)
+        q.cost = np.asarray(p.cost, dtype=float) * _PIN_SOFT_COST
+        out.append(q)
+    return out
+
+
+_PIN_SOFT_COST = 100.0
+"""Cost [1/m, 1/rad] of a pin held softly on a step where it cannot be held exactly."""
+
+_FLOOR_GIVE_M = 0.002
+"""Depth [m] a geom may reach below the floor in the IK: a pinned foot rests on the floor, and
+the drift correction of its pin must not be refused by the floor limit."""
+
+_CONVERGED_RAD = 1e-4
+"""A stage stops when its last step moved no joint by more than this [rad]."""
 
 _FIRST_FRAME_ITERATIONS = (20, 40)
 """IK steps of the first frame, which starts from home and may be far from it."""

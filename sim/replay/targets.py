@@ -18,13 +18,16 @@ subject's forward, left and up directions (the clip's ``root_forward``; with ``h
   moved to their height at home, not a constant offset;
 - stance feet are locked: in every contact run of the clip's contact detector
   (:mod:`robopfnn.motion.contacts`), a locked target holds where it touched down, at its home
-  height, and fades back into the free target over 0.1 s after lift-off.
+  height, and fades back into the free target over 0.1 s after lift-off; a ``lock = "pose"``
+  target also holds its orientation flat (the home tilt, turned to the heading it touched
+  down with), fading the same way.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mink
 import numpy as np
 
 from robopfnn.motion.clip import UP_AXIS, Clip
@@ -178,6 +181,10 @@ def build_targets(
     root_pos[:, 2] += shift
     home_z = [frames.pose(t.frame, t.frame_type).translation[2] for t in rmap.targets]
     _lock_stance(tpos, locked, home_z, clip.fps)
+    for k, t in enumerate(rmap.targets):
+        if t.contact is not None and t.lock == "pose":
+            home_rot = frames.pose(t.frame, t.frame_type).rotation
+            _lock_flat(trot[:, k], locked[:, k], home_rot, clip.fps)
     return TargetTrajectory(
         fps=clip.fps, targets=rmap.targets, positions=tpos, rotations=trot,
         root_position=root_pos, root_rotation=root_rot, locked=locked, scales=scales,
@@ -216,3 +223,31 @@ def _lock_stance(tpos: np.ndarray, locked: np.ndarray, home_z: list[float], fps:
             after = after[~locked[after, k]]
             w = (1.0 - (after - e + 1) / (fade + 1))[:, None]
             tpos[after, k] = free[after] + w * (held - free[e - 1])
+
+
+def flat_rotation(rot: np.ndarray, home_rot: np.ndarray) -> np.ndarray:
+    """``home_rot`` turned about the vertical to the heading of ``rot`` (both (3, 3)): the
+    orientation of a foot set flat where ``rot`` points."""
+    turn = rot @ home_rot.T
+    yaw = np.arctan2(turn[1, 0] - turn[0, 1], turn[0, 0] + turn[1, 1])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ home_rot
+
+
+def _lock_flat(rot: np.ndarray, locked: np.ndarray, home_rot: np.ndarray, fps: float) -> None:
+    """Hold ``rot`` ``(F, 3, 3)`` flat over each run of ``locked`` (the heading at touchdown)
+    and fade back to the free orientation over :data:`RELEASE_S` after lift-off."""
+    fade = max(1, round(RELEASE_S * fps))
+    flags = locked.astype(np.int8)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags, [0]])))
+    free = rot.copy()
+    for s, e in zip(edges[::2], edges[1::2], strict=True):
+        held = flat_rotation(free[s], home_rot)
+        rot[s:e] = held
+        held_so3 = mink.SO3.from_matrix(held)
+        for i in range(e, min(e + fade, len(rot))):
+            if locked[i]:
+                break
+            w = (i - e + 1) / (fade + 1)  # 0 at lift-off, 1 once faded
+            delta = (held_so3.inverse() @ mink.SO3.from_matrix(free[i])).log()
+            rot[i] = (held_so3 @ mink.SO3.exp(w * delta)).as_matrix()

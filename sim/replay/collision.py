@@ -1,0 +1,110 @@
+"""Collision limits of the IK: robot geoms kept apart, and off the floor.
+
+:class:`CollisionLimit` is a velocity damper on the gap ``d`` of each geom pair nearer than a
+detection distance, linearised along the contact normal ``n``: one IK step of displacement
+``dq`` may close it by at most ``gain (d - d_min)``::
+
+    -n^T (J_2 - J_1) dq <= gain (d - d_min)
+
+so geoms approach ``d_min`` geometrically and never cross it to first order, and a pair
+nearer than ``d_min`` (the linearisation creeps under a steady pull, or the clip starts
+there) is pushed back out at the same rate: a pull that creeps by ``c`` per step settles
+``c / gain`` inside the margin instead of in contact. Two things differ from :class:`mink.CollisionAvoidanceLimit`
+(mink 1.3), whose pair handling and broadphase it reuses: mink divides the bound by the
+step's ``dt``, a velocity bound on what the QP treats as a displacement, which lets a step
+of ``dt`` < 1 s close ``1 / dt`` times the gap and pass through; and mink only stops a pair
+inside ``d_min`` from approaching, so what crept in stays and ends in contact. Only the rows of
+pairs within detection distance enter the QP.
+"""
+
+from __future__ import annotations
+
+import mink
+import mujoco
+import numpy as np
+from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobian
+
+from sim.env import GeomClasses
+from sim.robot import home_key_id
+
+
+RELAXED_SLACK_M = 1e-4
+"""Approach [m] a :attr:`CollisionLimit.relaxed` limit allows each pair in one step."""
+
+
+class CollisionLimit(mink.CollisionAvoidanceLimit):
+    """Keep geom pairs at least ``minimum_distance_from_collisions`` [m] apart (see the
+    module docstring); arguments as :class:`mink.CollisionAvoidanceLimit`.
+
+    Attributes:
+        relaxed: When True, every pair may approach by up to :data:`RELAXED_SLACK_M` in a
+            step: for the step a stance pin's drift correction (1e-5 m) would otherwise
+            make infeasible, two pinned feet side by side within the margin.
+    """
+
+    relaxed: bool = False
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
+                                ) -> mink.limits.Constraint:  # fmt: skip
+        model, data = self.model, configuration.data
+        distmax = self.collision_detection_distance
+        d_min = self.minimum_distance_from_collisions
+        if self.broadphase and self.max_num_contacts >= self.broadphase_min_pairs:
+            indices = self._broadphase_survivors(data)
+        else:
+            indices = range(self.max_num_contacts)
+        rows: list[np.ndarray] = []
+        bounds: list[float] = []
+        for i in indices:
+            g1, g2 = self.geom_id_pairs[i]
+            dist = mujoco.mj_geomDistance(model, data, g1, g2, distmax, self._fromto)
+            if dist >= distmax - 1e-12:
+                continue
+            row = compute_contact_normal_jacobian(model, data, g1, g2, self._fromto,
+                                                  self._normal, self._jac1, self._jac2)  # fmt: skip
+            # fromto runs from geom 1 to geom 2; when they overlap it points the other way
+            rows.append(-row if dist >= 0 else row.copy())
+            bound = self.gain * (dist - d_min) + self.bound_relaxation
+            bounds.append(max(bound, RELAXED_SLACK_M) if self.relaxed else bound)
+        if not rows:
+            return mink.limits.Constraint()
+        return mink.limits.Constraint(G=np.array(rows), h=np.array(bounds))
+
+
+def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
+    """Robot collision geom pairs MuJoCo would test for contact: contype/conaffinity match,
+    different bodies, not parent and child, not excluded in the MJCF, and apart at home."""
+    geoms = [int(g) for g in GeomClasses(model).robot]
+    body = model.geom_bodyid
+    parent = model.body_parentid
+    excluded = set(int(s) for s in model.exclude_signature)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, home_key_id(model))
+    mujoco.mj_forward(model, data)
+    pairs = []
+    for i, a in enumerate(geoms):
+        for b in geoms[i + 1 :]:
+            ba, bb = int(body[a]), int(body[b])
+            if ba == bb or parent[ba] == bb or parent[bb] == ba:
+                continue
+            if not _bits_match(model, a, b):
+                continue
+            lo, hi = min(ba, bb), max(ba, bb)
+            if (lo << 16) + hi in excluded:
+                continue
+            if mujoco.mj_geomDistance(model, data, a, b, 0.05, None) <= 0:
+                continue  # touching at home: a limit there would make the QP infeasible
+            pairs.append((a, b))
+    return pairs
+
+
+def floor_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
+    """(robot collision geom, floor geom) pairs whose contact bits let them touch."""
+    classes = GeomClasses(model)
+    return [(int(a), int(b)) for a in classes.robot for b in classes.floor
+            if _bits_match(model, int(a), int(b))]  # fmt: skip
+
+
+def _bits_match(model: mujoco.MjModel, a: int, b: int) -> bool:
+    return bool(model.geom_contype[a] & model.geom_conaffinity[b]
+                or model.geom_contype[b] & model.geom_conaffinity[a])  # fmt: skip
