@@ -304,7 +304,7 @@ class Bus:
                     return int(number)
                 if attempt < self.config.retries:
                     self.stats.retries += 1
-                    self._settle()
+                    self.settle()
             return None
 
     def broadcast_ping(self) -> dict[int, tuple[int, int]]:
@@ -346,7 +346,7 @@ class Bus:
         except ValueError:
             raise ConfigError(f"servo {servo_id} is not in the servo map {self.ids}") from None
 
-    def _settle(self) -> None:
+    def settle(self) -> None:
         """Before a retry: let a late answer to the failed request arrive, then drop it, so
         it is not taken for the answer to the next one (a status packet does not say which
         request it answers)."""
@@ -370,7 +370,7 @@ class Bus:
                     self.stats.corrupt_packets += 1
                 if attempt < self.config.retries:
                     self.stats.retries += 1
-                    self._settle()
+                    self.settle()
         self._raise_unanswered(servo_id, result, f"a read of {reg.value}")
 
     def write_register(self, servo_id: int, reg: Reg, value: int) -> None:
@@ -395,7 +395,7 @@ class Bus:
                     self.stats.corrupt_packets += 1
                 if attempt < self.config.retries:
                     self.stats.retries += 1
-                    self._settle()
+                    self.settle()
         self._raise_unanswered(servo_id, result, f"writing {reg.value}")
 
     def _raise_unanswered(self, servo_id: int, result: int, what: str) -> NoReturn:
@@ -517,7 +517,7 @@ class Bus:
                     self.stats.corrupt_packets += 1
                 if attempt < self.config.retries:
                     self.stats.retries += 1
-                    self._settle()
+                    self.settle()
         self._raise_unanswered(servo_id, result, f"writing address {address}")
 
     # -- per tick -----------------------------------------------------------------------------
@@ -675,7 +675,7 @@ class Bus:
                         self._corrupt.discard(servo_id)
                     if attempt < self.config.retries:
                         self.stats.retries += 1
-                        self._settle()
+                        self.settle()
                 else:
                     self.stats.failed_reads += 1
         self.corrupt_ids = frozenset(i for i in self._corrupt if i not in got)

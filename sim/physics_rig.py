@@ -26,7 +26,9 @@ import mujoco
 import numpy as np
 
 from hardware.mock_rig.plant import PlantCommand, PlantState
+from hardware.opencr import ImuReading, quat_to_rpy
 from robopfnn.errors import ConfigError, SimulationError
+from sim.legged.scenes import LeggedScene, compile_legged_scene
 from sim.robot import actuated_joint_names, home_key_id, load_model
 from sim.scenes import Scene, compile_scene
 
@@ -67,6 +69,8 @@ class PhysicsPlant:
         self.ctrl_hi = model.actuator_ctrlrange[:, 1].copy()
         self.ctrl_limited = model.actuator_ctrllimited.astype(bool).copy()
         model.actuator_forcelimited[:] = 1
+        free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+        self._free = int(free[0]) if len(free) else -1
         self._carry = 0.0  # simulated time owed below one physics step [s]
         mujoco.mj_resetData(model, self.data)
         if q0 is not None:
@@ -133,10 +137,46 @@ class PhysicsPlant:
         """Simulated time [s]."""
         return float(self.data.time)
 
+    @property
+    def floating(self) -> bool:
+        """Whether the robot has a free base (a legged robot: it carries an IMU board)."""
+        return self._free >= 0
+
+    def imu(self) -> ImuReading:
+        """What an IMU fixed to the base body, its axes the body's, reads now: gyro (the free
+        joint's angular velocity, body frame) [rad/s], specific force (acceleration minus
+        gravity, body frame, at the body origin) [m/s^2], and z-y-x Euler angles of the
+        body in the world [rad]; a level reading at rest for a fixed-base robot.
+        """
+        if self._free < 0:
+            return ImuReading(np.zeros(3), np.array([0.0, 0.0, 9.80665]), np.zeros(3))
+        m, d = self.model, self.data
+        adr, dof = int(m.jnt_qposadr[self._free]), int(m.jnt_dofadr[self._free])
+        body = int(m.jnt_bodyid[self._free])
+        mujoco.mj_rnePostConstraint(m, d)
+        acc = np.zeros(6)  # (rot, lin): cacc holds the gravity's reaction (accelerometer)
+        mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, body, acc, 1)
+        return ImuReading(d.qvel[dof + 3 : dof + 6].copy(), acc[3:].copy(),
+                          quat_to_rpy(d.qpos[adr + 3 : adr + 7]))
+
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The free base's position ``(3,)`` [m] and (w, x, y, z) orientation ``(4,)``
+        (the truth that odometry estimates)."""
+        if self._free < 0:
+            raise ConfigError("the plant's robot has no free base")
+        adr = int(self.model.jnt_qposadr[self._free])
+        q = self.data.qpos
+        return q[adr : adr + 3].copy(), q[adr + 3 : adr + 7].copy()
+
 
 def physics_plant(scene: Scene) -> PhysicsPlant:
-    """The plant of ``scene``: its robot and obstacles, at its start pose."""
-    return PhysicsPlant(compile_scene(scene), np.asarray(scene.q_start, dtype=float))
+    """The plant of ``scene``: its robot and obstacles, at its start pose (a legged robot's
+    base at the scene's start on the floor, as ``robopfnn rollout`` compiles it)."""
+    if isinstance(scene, LeggedScene):
+        model = compile_legged_scene(scene)
+    else:
+        model = compile_scene(scene)
+    return PhysicsPlant(model, np.asarray(scene.q_start, dtype=float))
 
 
 def bare_scene(robot: str) -> Scene:

@@ -13,30 +13,70 @@ wire time) is the transport's business (:mod:`hardware.mock_rig.rig`).
   (:func:`hardware.protocol.fast_read_status`); a stalled chain leaves the packet cut short;
 - Clear with the multi-turn key wraps the position into one turn (Result Fail while moving);
 - Factory Reset with option 0xFF to the broadcast ID is ignored (X-series firmware 42+);
-- an unknown instruction gets Instruction Error.
+- an unknown instruction gets Instruction Error, and so does one a device's firmware lacks
+  (another board on the bus, such as the OpenCR, answers Ping, Read, Write and Sync/Bulk
+  Read/Write only: :meth:`Device.supports`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 from hardware import protocol as proto
-from hardware.control_table import Reg, StatusError
+from hardware.control_table import StatusError
 from hardware.mock_rig.servo import VirtualServo
+
+
+class Device(Protocol):
+    """What the bus needs of a device on it: a virtual servo
+    (:class:`~hardware.mock_rig.servo.VirtualServo`) or another board
+    (:class:`~hardware.mock_rig.opencr.VirtualOpenCR`)."""
+
+    silent: bool
+    delay_s: float
+    offline_until: float
+    crc_probability: float
+
+    @property
+    def id(self) -> int: ...
+
+    @property
+    def baudrate(self) -> int: ...
+
+    @property
+    def status_return_level(self) -> int: ...
+
+    @property
+    def return_delay_s(self) -> float: ...
+
+    @property
+    def fast_read(self) -> bool: ...
+
+    def supports(self, instruction: int) -> bool: ...
+
+    def alert(self) -> int: ...
+
+    def ping_data(self) -> bytes: ...
+
+    def read(self, address: int, length: int) -> tuple[int, bytes]: ...
+
+    def write(self, address: int, data: bytes, now: float) -> int: ...
+
+    def advance(self, now: float, last_bus_activity: float) -> None: ...
 
 
 class Reply(NamedTuple):
     """A status packet, the servo that sends it (whose Return Delay Time applies) and, for a
     fast-read reply, each servo's slot as (servo, offset one past its CRC)."""
 
-    servo: VirtualServo
+    servo: Device
     data: bytes
-    slots: tuple[tuple[VirtualServo, int], ...] = ()
+    slots: tuple[tuple[Device, int], ...] = ()
 
 
-def _level_ok(s: VirtualServo, is_read: bool) -> bool:
-    level = s.get(Reg.STATUS_RETURN_LEVEL)
+def _level_ok(s: Device, is_read: bool) -> bool:
+    level = s.status_return_level
     return level == 2 or (level == 1 and is_read)
 
 
@@ -44,12 +84,12 @@ def _u16(p: bytes, k: int) -> int:
     return p[k] | p[k + 1] << 8
 
 
-def _never(servo: VirtualServo) -> bool:
+def _never(servo: Device) -> bool:
     return False
 
 
-def answer(pkt: proto.Packet, servos: list[VirtualServo], t: float, reboot_time_s: float,
-           corrupts: Callable[[VirtualServo], bool] = _never) -> list[Reply]:
+def answer(pkt: proto.Packet, servos: list[Device], t: float, reboot_time_s: float,
+           corrupts: Callable[[Device], bool] = _never) -> list[Reply]:
     """The status packets ``servos`` (those online) send in reply to ``pkt`` at time ``t`` [s];
     ``corrupts(servo)`` says whether that servo's part of a reply arrives with a bad CRC."""
     out = []
@@ -62,7 +102,7 @@ def answer(pkt: proto.Packet, servos: list[VirtualServo], t: float, reboot_time_
     return out
 
 
-def _answer(pkt: proto.Packet, servos: list[VirtualServo], t: float, reboot_time_s: float
+def _answer(pkt: proto.Packet, servos: list[Device], t: float, reboot_time_s: float
             ) -> list[Reply]:
     inst, p = pkt.instruction, pkt.params
     by_id = {s.id: s for s in servos}
@@ -70,46 +110,54 @@ def _answer(pkt: proto.Packet, servos: list[VirtualServo], t: float, reboot_time
     broadcast = pkt.id == proto.BROADCAST_ID
     targets = servos if broadcast else ([by_id[pkt.id]] if pkt.id in by_id else [])
 
-    def reply(s: VirtualServo, error: int, data: bytes = b"") -> None:
+    def reply(s: Device, error: int, data: bytes = b"") -> None:
         if not s.silent:
             replies.append(Reply(s, proto.status_packet(s.id, error, data)))
 
+    for s in [s for s in targets if not s.supports(inst)]:
+        if not broadcast:
+            reply(s, StatusError.INSTRUCTION | s.alert())
+    targets = [s for s in targets if s.supports(inst)]
+    servos_only = [s for s in targets if isinstance(s, VirtualServo)]  # the rest answer Ping,
+    # Read, Write and Sync/Bulk Read/Write only (supports() says so)
+
     if inst == proto.Instruction.PING:
         for s in sorted(targets, key=lambda s: s.id):
-            reply(s, s.alert(), bytes(s.mem[0:2] + s.mem[6:7]))
+            reply(s, s.alert(), s.ping_data())
     elif inst == proto.Instruction.READ and len(p) == 4 and not broadcast:
         for s in targets:
             err, data = s.read(_u16(p, 0), _u16(p, 2))
             if _level_ok(s, True):
                 reply(s, err, data)
-    elif inst in (proto.Instruction.WRITE, proto.Instruction.REG_WRITE) and len(p) > 2:
-        address = _u16(p, 0)
+    elif inst == proto.Instruction.WRITE and len(p) > 2:
         for s in targets:
-            if inst == proto.Instruction.WRITE:
-                err = s.write(address, bytes(p[2:]), t)
-            else:
-                err = s.reg_write(address, bytes(p[2:]))
+            err = s.write(_u16(p, 0), bytes(p[2:]), t)
             if not broadcast and _level_ok(s, False):
                 reply(s, err)
+    elif inst == proto.Instruction.REG_WRITE and len(p) > 2:
+        for v in servos_only:
+            err = v.reg_write(_u16(p, 0), bytes(p[2:]))
+            if not broadcast and _level_ok(v, False):
+                reply(v, err)
     elif inst == proto.Instruction.ACTION:
-        for s in targets:
+        for s in servos_only:
             s.action(t)
             if not broadcast and _level_ok(s, False):
                 reply(s, s.alert())
     elif inst == proto.Instruction.REBOOT:
-        for s in targets:
+        for s in servos_only:
             if not broadcast:
                 reply(s, 0)
             s.reboot(t, reboot_time_s)
     elif inst == proto.Instruction.FACTORY_RESET and len(p) == 1:
         if broadcast and p[0] == 0xFF:
             return replies
-        for s in targets:
+        for s in servos_only:
             if not broadcast:
                 reply(s, s.alert())
             s.factory_reset(p[0])
     elif inst == proto.Instruction.CLEAR:
-        for s in targets:
+        for s in servos_only:
             if bytes(p) == proto.CLEAR_MULTI_TURN:
                 err = s.clear_multi_turn()
             else:
@@ -147,7 +195,7 @@ def _answer(pkt: proto.Packet, servos: list[VirtualServo], t: float, reboot_time
     return replies
 
 
-def _chain(reads: list[tuple[int, int, int]], by_id: dict[int, VirtualServo],
+def _chain(reads: list[tuple[int, int, int]], by_id: dict[int, Device],
            replies: list[Reply]) -> None:
     """Sync/Bulk Read: servos answer in list order, each after the one before it; a silent or
     absent servo stalls the rest of the chain."""
@@ -164,18 +212,18 @@ def _bulk_reads(p: bytes) -> list[tuple[int, int, int]]:
     return [(p[k], _u16(p, k + 1), _u16(p, k + 3)) for k in range(0, len(p) - 4, 5)]
 
 
-def _fast_chain(reads: list[tuple[int, int, int]], by_id: dict[int, VirtualServo],
+def _fast_chain(reads: list[tuple[int, int, int]], by_id: dict[int, Device],
                 replies: list[Reply]) -> None:
     """Fast Sync/Bulk Read: one status packet, sent by the first servo (its Return Delay
     Time applies), the others appending their slots; a silent or absent servo ends the packet
     where its slot would start."""
     first = by_id.get(reads[0][0]) if reads else None
-    if first is None or first.silent or not first.spec.fast_read:
+    if first is None or first.silent or not first.fast_read:
         return
     slots: list[tuple[int, int, bytes]] = []
     for dxl_id, address, length in reads:
         s = by_id.get(dxl_id)
-        if s is None or s.silent or not s.spec.fast_read:
+        if s is None or s.silent or not s.fast_read:
             break
         err, data = s.read(address, length)
         slots.append((err, s.id, data.ljust(length, b"\0")))

@@ -12,7 +12,9 @@ after a number of received packets or on :meth:`MockRig.inject`.
 
 With a plant (:mod:`hardware.mock_rig.plant`, e.g. ``sim.physics_rig.PhysicsPlant``) the
 servos' present values come from it, advanced on the rig's clock (real time) before each
-packet is answered and every 5 ms on a quiet bus.
+packet is answered and every 5 ms on a quiet bus. Other devices can share the bus
+(``devices``: e.g. a :class:`~hardware.mock_rig.opencr.VirtualOpenCR`, the IMU board of a
+legged robot, whose readings the plant may supply).
 """
 
 from __future__ import annotations
@@ -33,11 +35,10 @@ from hardware import protocol as proto
 from hardware.control_table import (
     BAUD_CODE_OF,
     BAUD_CODES,
-    RETURN_DELAY_UNIT_S,
     Reg,
     StatusError,
 )
-from hardware.mock_rig.dispatch import Reply, answer
+from hardware.mock_rig.dispatch import Device, Reply, answer
 from hardware.mock_rig.faults import Fault, FaultKind, apply_to_servo
 from hardware.mock_rig.plant import DriveConfig, Plant, PlantDrive
 from hardware.mock_rig.servo import MockServoSpec, VirtualServo
@@ -90,16 +91,17 @@ class MockRig:
 
     def __init__(self, servos: Sequence[MockServoSpec], config: MockRigConfig | None = None,
                  plant: tuple[Plant, ServoMap] | None = None,
-                 drive: DriveConfig | None = None) -> None:
+                 drive: DriveConfig | None = None, devices: Sequence[Device] = ()) -> None:
         self.config = config or MockRigConfig()
         if self.config.baudrate not in BAUD_CODE_OF:
             raise ConfigError(f"mock rig baud rate {self.config.baudrate} is not a Dynamixel rate")
         ids = [s.id for s in servos]
-        if len(set(ids)) != len(ids):
-            raise ConfigError(f"mock rig servo ids repeat: {ids}")
+        if len(set(ids + [d.id for d in devices])) != len(ids) + len(devices):
+            raise ConfigError(f"mock rig device ids repeat: {ids + [d.id for d in devices]}")
         now = time.monotonic()
         code = BAUD_CODE_OF[self.config.baudrate]
         self._servos = [VirtualServo(s, code, self.config.time_constant_s, now) for s in servos]
+        self._devices: list[Device] = [*self._servos, *devices]  # everything on the bus
         self._drive: PlantDrive | None = None
         if plant is not None:
             body, servo_map = plant
@@ -132,7 +134,8 @@ class MockRig:
     @staticmethod
     def from_servo_map(servo_map: ServoMap, config: MockRigConfig | None = None,
                        q0: Sequence[float] | None = None, plant: Plant | None = None,
-                       drive: DriveConfig | None = None) -> MockRig:
+                       drive: DriveConfig | None = None, devices: Sequence[Device] = ()
+                       ) -> MockRig:
         """A rig with one virtual servo per entry, at joint angles ``q0`` [rad] (default 0,
         or the nearest limit when 0 is outside the range); with a ``plant`` the servos move
         it and sit where its joints are (``q0`` is then the plant's business)."""
@@ -143,7 +146,7 @@ class MockRig:
             q = float(np.clip(q0[i] if q0 is not None else 0.0, s.min_rad, s.max_rad))
             specs.append(MockServoSpec(s.id, s.model, float(s.to_ticks(q))))
         cfg = config or MockRigConfig(baudrate=servo_map.baudrate)
-        return MockRig(specs, cfg, None if plant is None else (plant, servo_map), drive)
+        return MockRig(specs, cfg, None if plant is None else (plant, servo_map), drive, devices)
 
     # -- lifecycle ----------------------------------------------------------------------
     def __enter__(self) -> MockRig:
@@ -209,13 +212,13 @@ class MockRig:
         with self._lock:
             self._activate(fault)
 
-    def _advance(self, now: float, servos: Sequence[VirtualServo] | None = None) -> None:
+    def _advance(self, now: float, servos: Sequence[Device] | None = None) -> None:
         """Bring ``servos`` (default all; with a plant always all, they move together) to
         ``now`` [s]."""
         if self._drive is not None:
             self._drive.advance(now, self._last_activity)
             return
-        for s in self._servos if servos is None else servos:
+        for s in self._devices if servos is None else servos:
             s.advance(now, self._last_activity)
 
     def _servo(self, servo_id: int) -> VirtualServo:
@@ -301,7 +304,7 @@ class MockRig:
             bps = self._port_bps() if self.config.check_baud else None
             # At another baud rate than its own a servo sees only noise; each servo has its
             # own (Baud Rate (8), which a write or a factory reset changes).
-            listening = [s for s in self._servos if bps is None or s.baudrate == bps]
+            listening = [s for s in self._devices if bps is None or s.baudrate == bps]
             if not listening:
                 self._parser.clear()
                 return
@@ -326,17 +329,17 @@ class MockRig:
         byte_s = 10.0 / self._bps if self.config.wire_time else 0.0
         clock = max(t, self._bus_free) + instr_len * byte_s
         for servo, data, _ in replies:
-            clock += servo.get(Reg.RETURN_DELAY_TIME) * RETURN_DELAY_UNIT_S + servo.delay_s
+            clock += servo.return_delay_s + servo.delay_s
             clock += len(data) * byte_s
             self._out.append(_Outgoing(clock, data))
         self._bus_free = clock
         self._out.sort()
 
-    def _corrupts(self, servo: VirtualServo) -> bool:
+    def _corrupts(self, servo: Device) -> bool:
         """Whether ``servo``'s next reply arrives with a bad CRC (its CRC fault)."""
         return servo.crc_probability > 0 and bool(self._rng.random() < servo.crc_probability)
 
-    def _handle(self, pkt: proto.Packet, t: float, listening: list[VirtualServo]) -> None:
+    def _handle(self, pkt: proto.Packet, t: float, listening: list[Device]) -> None:
         size = len(proto.build_packet(pkt.id, pkt.instruction, pkt.params))
         online = [s for s in listening if t >= s.offline_until]
         replies = answer(pkt, online, t, self.config.reboot_time_s, self._corrupts)

@@ -37,6 +37,7 @@ from hardware.control_table import (
     BUS_WATCHDOG_UNIT_S,
     FACTORY_BAUD_CODE,
     MAX_TICK,
+    RETURN_DELAY_UNIT_S,
     RPM2_PER_ACCELERATION_UNIT,
     RPM_PER_VELOCITY_UNIT,
     SERVO_MODELS,
@@ -190,6 +191,30 @@ class VirtualServo:
     def alert(self) -> int:
         """0x80 when the servo has a hardware error, else 0 (OR-ed into status errors)."""
         return 0x80 if self.hardware_error else 0
+
+    # -- what the bus asks of any device (hardware.mock_rig.dispatch.Device) ---------------
+    def ping_data(self) -> bytes:
+        """Ping's status parameters: Model Number (0, 2 bytes) and Firmware Version (6)."""
+        return bytes(self.mem[0:2] + self.mem[6:7])
+
+    @property
+    def status_return_level(self) -> int:
+        """Status Return Level (68)."""
+        return self.get(Reg.STATUS_RETURN_LEVEL)
+
+    @property
+    def return_delay_s(self) -> float:
+        """Return Delay Time (9) [s]."""
+        return self.get(Reg.RETURN_DELAY_TIME) * RETURN_DELAY_UNIT_S
+
+    @property
+    def fast_read(self) -> bool:
+        """Whether the firmware answers Fast Sync/Bulk Read."""
+        return self.spec.fast_read
+
+    def supports(self, instruction: int) -> bool:
+        """Every Protocol 2.0 instruction is in the X-series firmware."""
+        return True
 
     # -- time evolution -----------------------------------------------------------------
     @property

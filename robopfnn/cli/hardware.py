@@ -191,6 +191,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="present values from a MuJoCo simulation of the robot in its scene")
     p.add_argument("--goal", default=None,
                    help="with --physics: goal X,Y,Z [m] of the scene (as deploy --goal)")
+    p.add_argument("--imu-id", type=_servo_id, default=None, metavar="ID",
+                   help="a floating-base robot's IMU: a virtual OpenCR board at this ID "
+                        "(default 200, as on the ROBOTIS OP3), fed by the simulated trunk "
+                        "with --physics, level at rest without")
+    p.add_argument("--state-out", type=out_file(".json"), default=None, metavar="PATH",
+                   help="with --physics: when the rig stops, write the simulated robot's "
+                        "state (time, joints, base position and orientation) to this JSON")
     add_flags(p, SceneFlags)
     p.set_defaults(func=_cmd_mock_rig)
 
@@ -212,6 +219,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--dry-run", action="store_true", help="stream into an in-process mock rig")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="with --dry-run: inject a mock-rig fault (see mock-rig --help)")
+    p.add_argument("--imu-id", type=_servo_id, default=None, metavar="ID",
+                   help="a legged robot's base state: the ID of the OpenCR board on the bus "
+                        "whose IMU gives attitude and gyro (leg odometry the position; "
+                        "default 200, as on the ROBOTIS OP3)")
     p.set_defaults(func=_cmd_deploy)
 
 
@@ -405,7 +416,10 @@ def _scene(robot: str, goal_text: str | None, flags: SceneFlags) -> Scene | None
 
 
 def _cmd_mock_rig(args: argparse.Namespace) -> int:
+    from hardware.control_table import BAUD_CODE_OF
     from hardware.mock_rig import Fault, MockRig, MockRigConfig
+    from hardware.mock_rig.opencr import ImuSource, VirtualOpenCR, level_at_rest
+    from hardware.opencr import OPENCR_ID
 
     flags: SceneFlags = from_args(SceneFlags, args)
     port_flags: PortFlags = from_args(PortFlags, args)
@@ -417,17 +431,26 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
         baudrate=port_flags.baud or servo_map.baudrate, wire_time=args.wire_time,
         seed=flags.seed, faults=tuple(Fault.parse(s) for s in args.fault),
     )
+    if args.state_out is not None and not args.physics:
+        raise ConfigError("--state-out writes the simulated robot's state: it needs --physics")
     plant = None
     what = "servo model"
+    imu: ImuSource = level_at_rest
     if args.physics:
         os.environ.setdefault("MUJOCO_GL", "egl")
         from sim.physics_rig import bare_scene, physics_plant
 
         scene = _scene(args.robot, args.goal, flags) or bare_scene(args.robot)
         plant = physics_plant(scene)
+        imu = plant.imu
         what = (f"physics, {len(scene.obstacles)} obstacles, goal "
                 f"{', '.join(f'{v:.3f}' for v in scene.goal)}, seed {scene.seed}")
-    rig = MockRig.from_servo_map(servo_map, config, plant=plant)
+    devices = []
+    if _floating(args.robot):
+        imu_id = OPENCR_ID if args.imu_id is None else args.imu_id
+        devices.append(VirtualOpenCR(imu_id, BAUD_CODE_OF[config.baudrate], imu))
+        what += f", OpenCR IMU at ID {imu_id}"
+    rig = MockRig.from_servo_map(servo_map, config, plant=plant, devices=devices)
 
     def _stop(signum: int, frame: FrameType | None) -> None:
         rig.stop()
@@ -441,7 +464,30 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
         rig.serve()
     finally:
         rig.close()
+        if plant is not None and args.state_out is not None:
+            _write_plant_state(plant, args.state_out)
     return 0
+
+
+def _floating(robot: str) -> bool:
+    """Whether ``robot`` has a free base (a legged robot, whose IMU rides on the bus)."""
+    from sim.robot import robot_info
+
+    try:
+        return bool(robot_info(robot).floating)
+    except (KeyError, ConfigError):
+        return False
+
+
+def _write_plant_state(plant: Any, path: Path) -> None:
+    """The simulated robot's state now (the truth a deploy's estimates are checked against)."""
+    state = plant.state()
+    out: dict[str, Any] = {"time_s": plant.time_s, "joints": list(plant.joint_names),
+                           "q": state.position_rad.tolist()}
+    if plant.floating:
+        position, quat = plant.base_pose()
+        out.update({"base_position": position.tolist(), "base_quat": quat.tolist()})
+    path.write_text(json.dumps(out, indent=1), encoding="utf-8")
 
 
 def _home_pose(servo_map: ServoMap) -> list[float]:
@@ -470,9 +516,11 @@ def _model_rate_hz(robot: str, model_path: Path | None) -> float:
         return 100.0
 
 
-def _goal_verdict(scene: Scene, q_rows: np.ndarray) -> dict[str, Any]:
+def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None = None
+                  ) -> dict[str, Any]:
     """The task's judge on the measured joint angles ``q_rows`` (T, n) [rad] (every tick and,
-    last, the state the controller stopped at), through a kinematic copy of ``scene``:
+    last, the state the controller stopped at) and, for a floating base, the base's estimated
+    position and orientation ``base_rows`` (T, 7), through a kinematic copy of ``scene``:
     ``reached`` (final error within the task's tolerance), ``final_error_m``,
     ``min_clearance_m``, ``obstacle_contact_ticks`` and ``success`` (the task's rule: reached,
     no obstacle contact)."""
@@ -487,19 +535,25 @@ def _goal_verdict(scene: Scene, q_rows: np.ndarray) -> dict[str, Any]:
     model = stage.model
     data = mujoco.MjData(model)
     adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    free_adr = int(model.jnt_qposadr[free[0]]) if len(free) else 0
     stage.begin(cfg.settings())
-    contacts, clearance, error = 0, float("inf"), float("nan")
-    for q in np.atleast_2d(q_rows):
+    contacts, falls, clearance, error = 0, 0, float("inf"), float("nan")
+    for k, q in enumerate(np.atleast_2d(q_rows)):
         data.qpos[adr] = q
+        if base_rows is not None:
+            data.qpos[free_adr : free_adr + 7] = base_rows[k]
         mujoco.mj_fwdPosition(model, data)  # kinematics and collision: no dynamics
         v = stage.judge(data, stage.observe(data))
         contacts += int(v.obstacle_contact)
+        falls += int(v.fell)
         clearance = min(clearance, v.clearance_m)
         error = v.error_m
     reached = bool(error < cfg.tolerance_m)
     return {"reached": reached, "final_error_m": error, "tolerance_m": cfg.tolerance_m,
             "min_clearance_m": clearance, "obstacle_contact_ticks": contacts,
-            "success": bool(stage.success(reached, contacts, 0)), "goal": list(scene.goal),
+            "success": bool(stage.success(reached, contacts, falls)), "goal": list(scene.goal),
+            "fall_ticks": falls,
             "obstacles": len(scene.obstacles), "scene_seed": scene.seed}
 
 
@@ -525,15 +579,27 @@ def _pfnn_source(robot: str, scene: Scene, goal_text: str | None, flags: SceneFl
     if robot == "arm":
         return PFNNTargetSource(stage, stage.pfnn(model_path))
     if not dry_run:
-        raise ConfigError(
-            f"the {robot}'s controller needs its base state each tick (IMU attitude and gyro, "
-            "odometry position and velocity, sim.deploy.BaseStateSource); no rig driver for "
-            "it ships yet: --dry-run streams with the base held at the start"
-        )
+        from sim.deploy import imu_odometry
+
+        # the OpenCR's IMU is connected once the bus is open (_connect_imu)
+        policy = stage.pfnn(model_path)
+        return PFNNTargetSource(stage, policy, base_state=imu_odometry(stage, policy))
     from sim.deploy import StandingBase
 
     log.warning("dry run of a legged robot: its base is held at the scene's start pose")
     return PFNNTargetSource(stage, stage.pfnn(model_path), base_state=StandingBase(stage.model))
+
+
+def _connect_imu(source: Any, bus: Any, imu_id: int | None) -> None:
+    """Give a legged robot's base state its IMU: the OpenCR at ``imu_id`` on ``bus``."""
+    from hardware.opencr import OPENCR_ID, OpenCRImu
+
+    base = getattr(source, "base_state", None)
+    if base is None or not hasattr(base, "imu") or base.imu is not None:
+        return
+    imu = OpenCRImu(bus, OPENCR_ID if imu_id is None else imu_id)
+    imu.verify()
+    base.imu = imu
 
 
 def _one_blas_thread() -> bool:
@@ -634,6 +700,7 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
         bus = Bus(port, servo_map)
         try:
             bus.verify()
+            _connect_imu(source, bus, args.imu_id)
             limits = bus.configure()
             cfg = StreamConfig(rate_hz=rate, max_step_rad=dflags.max_step, max_ticks=max_ticks)
             log.info("deploying %s to %s on %s", what, args.robot, port_name)
@@ -651,10 +718,17 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
     lg = load_log(args.log)
     verdict = None
     if scene is not None:
-        rows = lg.q_meas[lg.valid.all(axis=1)]
-        if last:
-            rows = np.vstack([rows.reshape(-1, len(last[0])), last[0][None]])
-        verdict = _goal_verdict(scene, rows) if len(rows) else None
+        trace = getattr(getattr(source, "base_state", None), "trace", None)
+        if trace:  # a legged robot: the joints and base the controller saw, every tick
+            rows = np.array(source.q_trace)
+            bases = np.array([np.r_[b.position, b.quat] for b in trace])
+            summary["base_estimate"] = {"position": trace[-1].position.tolist(),
+                                        "quat": trace[-1].quat.tolist()}
+        else:
+            rows, bases = lg.q_meas[lg.valid.all(axis=1)], None
+            if last:
+                rows = np.vstack([rows.reshape(-1, len(last[0])), last[0][None]])
+        verdict = _goal_verdict(scene, rows, bases) if len(rows) else None
         summary.update({"reached": bool(verdict and verdict["reached"]),
                         "final_error_m": verdict["final_error_m"] if verdict else None,
                         "goal_verdict": verdict})
