@@ -19,6 +19,8 @@ pairs within detection distance enter the QP.
 
 from __future__ import annotations
 
+import hashlib
+
 import mink
 import mujoco
 import numpy as np
@@ -38,11 +40,15 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
 
     Attributes:
         relaxed: When True, every pair may approach by up to :data:`RELAXED_SLACK_M` in a
-            step: for the step a stance pin's drift correction (1e-5 m) would otherwise
-            make infeasible, two pinned feet side by side within the margin.
+            step: for the step a stance pin's drift correction would otherwise
+            make infeasible.
+        held_bodies: Bodies held in place by stance pins: a pair between two of them is
+            left out (the pins alone decide their distance, and asking them apart could
+            only make the QP infeasible).
     """
 
     relaxed: bool = False
+    held_bodies: frozenset[int] = frozenset()
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
                                 ) -> mink.limits.Constraint:  # fmt: skip
@@ -55,8 +61,12 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             indices = range(self.max_num_contacts)
         rows: list[np.ndarray] = []
         bounds: list[float] = []
+        held = self.held_bodies
+        body = model.geom_bodyid
         for i in indices:
             g1, g2 = self.geom_id_pairs[i]
+            if held and body[g1] in held and (body[g2] in held or body[g2] == 0):
+                continue
             dist = mujoco.mj_geomDistance(model, data, g1, g2, distmax, self._fromto)
             if dist >= distmax - 1e-12:
                 continue
@@ -96,6 +106,74 @@ def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
                 continue  # touching at home: a limit there would make the QP infeasible
             pairs.append((a, b))
     return pairs
+
+
+REACH_SAMPLES = 3000
+"""Random configurations :func:`reachable_pairs` tries (MoveIt's setup assistant samples its
+"never in collision" pairs the same way)."""
+
+_REACHABLE: dict[str, list[tuple[int, int]]] = {}
+
+
+def reachable_pairs(
+    model: mujoco.MjModel, pairs: list[tuple[int, int]], within_m: float,
+    samples: int = REACH_SAMPLES, seed: int = 0,
+) -> list[tuple[int, int]]:  # fmt: skip
+    """The ``pairs`` that come nearer than ``within_m`` [m] in some configuration.
+
+    Geoms of one leg or arm that sit side by side but cannot meet within the joint ranges
+    (two servos two joints apart) are always near, so a collision limit would evaluate them
+    on every IK step for nothing. Each pair's smallest distance over the home pose and
+    ``samples`` configurations drawn uniformly within the joint ranges of the actuated
+    joints decides; the result is cached per model geometry.
+
+    Args:
+        model: The robot, joint ranges as the IK sees them.
+        pairs: Candidate geom pairs.
+        within_m: Keep a pair that comes this near [m] (the IK's margin plus some slack).
+        samples: Random configurations.
+        seed: Of the sampler, so the selection is reproducible.
+    """
+    if not pairs:
+        return []
+    key = _digest(model, pairs, within_m, samples, seed)
+    if key not in _REACHABLE:
+        _REACHABLE[key] = _sample_reach(model, np.array(pairs), within_m, samples,
+                                        np.random.default_rng(seed))  # fmt: skip
+    return list(_REACHABLE[key])
+
+
+def _sample_reach(model: mujoco.MjModel, pairs: np.ndarray, within_m: float, samples: int,
+                  rng: np.random.Generator) -> list[tuple[int, int]]:  # fmt: skip
+    data = mujoco.MjData(model)
+    jnt = model.actuator_trnid[:, 0]
+    adr = model.jnt_qposadr[jnt]
+    lo, hi = model.jnt_range[jnt].T
+    rsum = model.geom_rbound[pairs[:, 0]] + model.geom_rbound[pairs[:, 1]]
+    near = np.zeros(len(pairs), dtype=bool)
+    home = model.key_qpos[home_key_id(model)]
+    for s in range(samples + 1):
+        data.qpos[:] = home
+        if s:
+            data.qpos[adr] = rng.uniform(lo, hi)
+        mujoco.mj_kinematics(model, data)
+        gap = data.geom_xpos[pairs[:, 0]] - data.geom_xpos[pairs[:, 1]]
+        sphere = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - rsum  # a lower bound
+        for i in np.flatnonzero(~near & (sphere < within_m)):
+            near[i] = mujoco.mj_geomDistance(model, data, *pairs[i], within_m, None) < within_m
+        if near.all():
+            break
+    return [(int(a), int(b)) for a, b in pairs[near]]
+
+
+def _digest(model: mujoco.MjModel, pairs: list[tuple[int, int]], *extra: float) -> str:
+    h = hashlib.sha1(repr((pairs, extra)).encode())
+    for arr in (model.geom_type, model.geom_size, model.geom_pos, model.geom_quat,
+                model.geom_bodyid, model.body_pos, model.body_quat, model.body_parentid,
+                model.jnt_type, model.jnt_axis, model.jnt_pos, model.jnt_range,
+                model.actuator_trnid, model.key_qpos):  # fmt: skip
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
 
 
 def floor_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:

@@ -29,7 +29,12 @@ import numpy as np
 
 from robopfnn.errors import ConfigError
 from robopfnn.params import check_fields, param
-from sim.replay.collision import CollisionLimit, floor_pairs, self_collision_pairs
+from sim.replay.collision import (
+    CollisionLimit,
+    floor_pairs,
+    reachable_pairs,
+    self_collision_pairs,
+)
 from sim.replay.maps import RetargetMap, check_robot
 from sim.replay.pins import PointPin, pin_pose_here, pose_pin
 from sim.replay.targets import TargetTrajectory
@@ -49,6 +54,10 @@ class RetargetConfig:
         damping: Levenberg-Marquardt damping of the QP [-].
         collision_margin_m: Smallest distance kept between robot collision geoms [m].
         collision_detection_m: Distance under which a geom pair enters the QP [m].
+        ik_rate_hz: Clip frames solved per second [Hz]; those between are interpolated
+            (every frame of a clip recorded at this rate or slower, and every frame where
+            a stance lock begins or ends).
+        converged_rad: A stage stops early when its last step moved no joint by more [rad].
         touchdown_iterations: Extra IK steps (each one more step of time) to bring a foot
             that touches down onto its lock.
         lock_tolerance_m: Distance from its lock at which a landing foot is pinned [m].
@@ -62,6 +71,10 @@ class RetargetConfig:
     collision_margin_m: float = param(0.005, "distance kept between robot geoms [m]", ge=0, le=0.1)
     collision_detection_m: float = param(0.05, "geom pairs nearer than this enter the IK [m]",
                                          gt=0, le=0.5)  # fmt: skip
+    ik_rate_hz: float = param(30.0, "IK solves per second of clip; frames between are "
+                              "interpolated", gt=0, le=1000)  # fmt: skip
+    converged_rad: float = param(1e-4, "a stage stops when a step moves no joint more [rad]",
+                                 gt=0, le=0.1)  # fmt: skip
     touchdown_iterations: int = param(20, "extra IK steps to land a foot on its stance lock",
                                       ge=0, le=200)  # fmt: skip
     lock_tolerance_m: float = param(0.002, "a landing foot this near its lock is pinned [m]",
@@ -145,7 +158,8 @@ class Retargeter:
                                         orientation_cost=0.0, lm_damping=1e-2)  # fmt: skip
         self.posture = mink.PostureTask(self.model, cost=rmap.posture_cost)
         self.posture.set_target(self.q_home)
-        pairs = self_collision_pairs(self.model)
+        pairs = reachable_pairs(self.model, self_collision_pairs(self.model),
+                                self.cfg.collision_margin_m + _REACH_SLACK_M)  # fmt: skip
         self.limits: list[mink.Limit] = [mink.ConfigurationLimit(self.model)]
         if pairs:
             self.limits.append(CollisionLimit(
@@ -168,6 +182,9 @@ class Retargeter:
                       for k in self._lockable}  # fmt: skip
         self._pose_pins = {k: pose_pin(rmap.targets[k].frame, rmap.targets[k].frame_type)
                            for k in self._lockable if rmap.targets[k].lock == "pose"}  # fmt: skip
+        self._pin_bodies = {k: _frame_body(self.model, rmap.targets[k].frame,
+                                           rmap.targets[k].frame_type)
+                            for k in self._lockable}  # fmt: skip
         self._stats = _Stats()
 
     def _stage_tasks(self, stage: int, pinned: set[int]) -> list[mink.Task]:
@@ -205,28 +222,36 @@ class Retargeter:
             q0[:3] = traj.root_position[0]
             q0[3:7] = mink.SO3.from_matrix(traj.root_rotation[0]).wxyz
         self.conf.update(q0)
-        out = np.empty((traj.n_frames, self.model.nq))
+        solved = ik_frames(traj.locked, traj.fps, self.cfg.ik_rate_hz)
+        out = np.empty((len(solved), self.model.nq))
         iters = (self.cfg.stage1_iterations, self.cfg.stage2_iterations)
-        dt = self.cfg.max_stretch / traj.fps / sum(iters)  # per IK step, so a frame's budget
+        # per IK step, so that a clip frame's budget is max_stretch frame periods
+        dt_frame = self.cfg.max_stretch / traj.fps / sum(iters)
         self._stats = _Stats()
         pinned: set[int] = set()
-        frames = tqdm(range(traj.n_frames), desc="retarget", unit="frame", disable=not progress,
-                      leave=False)  # fmt: skip
-        for f in frames:
+        bar = tqdm(total=traj.n_frames, desc="retarget", unit="frame", disable=not progress,
+                   leave=False)  # fmt: skip
+        for i, f in enumerate(solved):
+            dt = dt_frame * (f - solved[i - 1] if i else 1)
             self._set_targets(traj, f)
             locked = traj.locked[f]
             pinned &= {k for k in pinned if locked[k]}  # lifted off: free again
+            self._hold(pinned)
             landing = [k for k in self._lockable if locked[k] and k not in pinned]
-            if f == 0:  # the way from home to the first pose is no part of the clip: no speed
+            if i == 0:  # the way from home to the first pose is no part of the clip: no speed
                 self._solve(_FIRST_FRAME_ITERATIONS, dt, self._no_speed_limits, pinned)
             else:
                 self._solve(iters, dt, self.limits, pinned)
             if landing:
-                self._land(traj, f, landing, dt, pinned)
+                self._land(traj, f, landing, dt, pinned, first=i == 0)
             for k in landing:
                 self._pin_here(k)
                 pinned.add(k)
-            out[f] = self.conf.q
+            self._hold(pinned)
+            out[i] = self.conf.q
+            bar.update(f + 1 - bar.n)
+        bar.close()
+        out = interpolate_qpos(self.model, solved, out, traj.n_frames)
         st = self._stats
         if st.failures:
             log.warning("%d IK steps had no QP solution and were skipped", st.failures)
@@ -234,17 +259,24 @@ class Retargeter:
                               ik_steps=st.steps, pin_releases=st.releases)  # fmt: skip
 
     def _land(self, traj: TargetTrajectory, f: int, landing: list[int], dt: float,
-              pinned: set[int]) -> None:  # fmt: skip
+              pinned: set[int], first: bool) -> None:  # fmt: skip
         """Extra position steps until every landing target is on its lock."""
-        limits = self._no_speed_limits if f == 0 else self.limits
+        limits = self._no_speed_limits if first else self.limits
         for _ in range(self.cfg.touchdown_iterations):
             far = [k for k in landing
                    if np.linalg.norm(self._pins[k].position(self.conf) - traj.positions[f, k])
                    > self.cfg.lock_tolerance_m]  # fmt: skip
             if not far:
                 return
-            if self._step(self._stage_tasks(1, pinned), dt, limits, pinned) < _CONVERGED_RAD:
+            if self._step(self._stage_tasks(1, pinned), dt, limits, pinned) < self.cfg.converged_rad:
                 return
+
+    def _hold(self, pinned: set[int]) -> None:
+        """Tell the collision limits which bodies the pins hold."""
+        held = frozenset(self._pin_bodies[k] for k in pinned)
+        for lim in self.limits:
+            if isinstance(lim, CollisionLimit):
+                lim.held_bodies = held
 
     def _pin_here(self, k: int) -> None:
         pin = self._pins[k]
@@ -273,9 +305,9 @@ class Retargeter:
 
     def _step_fallback(self, tasks: list[mink.Task], dt: float, limits: list[mink.Limit],
                        cons: list[mink.Task]) -> np.ndarray | None:  # fmt: skip
-        """A step the pins made infeasible: first with the collision limits relaxed (two
-        pinned feet side by side, which the pins' drift correction moves by 1e-5 m), then
-        with the pins held as heavy soft tasks (a pinned leg at its range)."""
+        """A step the pins made infeasible: first with the collision limits relaxed (the
+        pins' drift correction moving a geom inside the margin), then with the pins held
+        as heavy soft tasks (a pinned leg at its range)."""
         colliders = [lim for lim in limits if isinstance(lim, CollisionLimit)]
         for lim in colliders:
             lim.relaxed = True
@@ -300,8 +332,41 @@ class Retargeter:
         for stage in (0, 1):
             tasks = self._stage_tasks(stage, pinned)  # the tasks are shared: costs per stage
             for _ in range(iters[stage]):
-                if self._step(tasks, dt, limits, pinned) < _CONVERGED_RAD:
+                if self._step(tasks, dt, limits, pinned) < self.cfg.converged_rad:
                     break
+
+
+def _frame_body(model: mujoco.MjModel, name: str, kind: str) -> int:
+    if kind == "body":
+        return int(model.body(name).id)
+    return int(model.site(name).bodyid[0] if kind == "site" else model.geom(name).bodyid[0])
+
+
+def ik_frames(locked: np.ndarray, fps: float, rate_hz: float) -> list[int]:
+    """Clip frames the IK solves: one every ``fps / rate_hz`` (all of them when the clip is
+    no faster than ``rate_hz``), the last, and every frame on which a stance lock begins or
+    ends, so a pin is set and released on its own frame. ``locked`` is ``(F, K)`` bool."""
+    n = len(locked)
+    step = max(1, int(fps / rate_hz + 0.01))  # BVH frame times are rounded (60 fps: 59.9999)
+    keep = set(range(0, n, step)) | {n - 1}
+    if locked.size:
+        change = np.flatnonzero(np.any(locked[1:] != locked[:-1], axis=1)) + 1
+        keep |= {int(c) for c in change}
+    return sorted(keep)
+
+
+def interpolate_qpos(model: mujoco.MjModel, frames: list[int], qpos: np.ndarray, n: int
+                     ) -> np.ndarray:  # fmt: skip
+    """Configurations ``(n, nq)`` at every clip frame from those solved at ``frames``: linear
+    in the joint angles and the base position, normalised for free-joint quaternions."""
+    if len(frames) == n:
+        return qpos
+    t = np.arange(n)
+    out = np.stack([np.interp(t, frames, qpos[:, j]) for j in range(model.nq)], axis=1)
+    for j in np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE):
+        a = model.jnt_qposadr[j] + 3
+        out[:, a : a + 4] /= np.linalg.norm(out[:, a : a + 4], axis=1, keepdims=True)
+    return out
 
 
 @dataclass
@@ -324,12 +389,13 @@ def _heavy(pins: list[mink.Task]) -> list[mink.Task]:
 _PIN_SOFT_COST = 100.0
 """Cost [1/m, 1/rad] of a pin held softly on a step where it cannot be held exactly."""
 
+_REACH_SLACK_M = 0.01
+"""A geom pair enters the self-collision limit if it comes within the margin plus this [m] in
+some configuration (:func:`sim.replay.collision.reachable_pairs`)."""
+
 _FLOOR_GIVE_M = 0.002
 """Depth [m] a geom may reach below the floor in the IK: a pinned foot rests on the floor, and
 the drift correction of its pin must not be refused by the floor limit."""
-
-_CONVERGED_RAD = 1e-4
-"""A stage stops when its last step moved no joint by more than this [rad]."""
 
 _FIRST_FRAME_ITERATIONS = (20, 40)
 """IK steps of the first frame, which starts from home and may be far from it."""

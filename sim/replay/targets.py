@@ -13,9 +13,12 @@ subject's forward, left and up directions (the clip's ``root_forward``; with ``h
   targets, from the robot's home pose;
 - orientations keep the rotation from the first frame: ``R_k = M R_h(t) R_h(0)^T M0^T
   R_home,k``, so the robot's home orientation stands for the subject's first pose;
-- the ground comes from the lowest foot point: the 10th percentile of the locked targets'
-  heights in stance (:func:`robopfnn.motion.contacts.fit_ground` on the scaled points) is
-  moved to their height at home, not a constant offset;
+- locked (foot) targets are placed horizontally from their anchor but vertically from the
+  ground: ``z_k = z_home,k + s_k (y_k - y_stance,k)``, where ``y_stance,k`` is the lowest
+  height of that mocap joint in stance (the 10th percentile over its contact frames, not a
+  constant), so a foot stands at its home height when planted and lifts by the scaled lift
+  of the subject's, whatever the robot's stance height against the scaled subject's (a
+  crouched robot under a scaled straight leg would otherwise swing its feet high);
 - stance feet are locked: in every contact run of the clip's contact detector
   (:mod:`robopfnn.motion.contacts`), a locked target holds where it touched down, at its home
   height, and fades back into the free target over 0.1 s after lift-off; a ``lock = "pose"``
@@ -55,7 +58,8 @@ class TargetTrajectory:
         locked: ``(F, K)`` bool, the target is a foot in stance.
         scales: ``(K,)`` position scale of each target [-].
         root_scale: Scale of the root's motion [-].
-        ground_shift_m: Height added to put the lowest planted foot point on the floor [m].
+        stance_heights_m: ``(K,)`` height of each locked target's mocap joint in stance, in
+            the clip [m] (NaN for targets that never lock).
     """
 
     fps: float
@@ -67,7 +71,7 @@ class TargetTrajectory:
     locked: np.ndarray
     scales: np.ndarray
     root_scale: float
-    ground_shift_m: float
+    stance_heights_m: np.ndarray
 
     @property
     def n_frames(self) -> int:
@@ -176,10 +180,13 @@ def build_targets(
         name = rmap.targets[k].contact
         assert name is not None
         locked[:, k] = clip.contacts[:, cidx[name]]
-    shift = _ground_shift(tpos, locked_cols, frames, rmap, clip.fps, contacts)
-    tpos[..., 2] += shift
-    root_pos[:, 2] += shift
     home_z = [frames.pose(t.frame, t.frame_type).translation[2] for t in rmap.targets]
+    stance_h = np.full(k_n, np.nan)
+    for k in locked_cols:  # heights from the ground: the stance height is home height
+        y = pos[:, idx[rmap.targets[k].mocap], UP_AXIS]
+        stance_h[k] = _stance_height(pos, idx[rmap.targets[k].mocap], locked[:, k], clip.fps,
+                                     contacts)  # fmt: skip
+        tpos[:, k, 2] = home_z[k] + scales[k] * (y - stance_h[k])
     _lock_stance(tpos, locked, home_z, clip.fps)
     for k, t in enumerate(rmap.targets):
         if t.contact is not None and t.lock == "pose":
@@ -188,22 +195,19 @@ def build_targets(
     return TargetTrajectory(
         fps=clip.fps, targets=rmap.targets, positions=tpos, rotations=trot,
         root_position=root_pos, root_rotation=root_rot, locked=locked, scales=scales,
-        root_scale=root_scale, ground_shift_m=shift,
+        root_scale=root_scale, stance_heights_m=stance_h,
     )  # fmt: skip
 
 
-def _ground_shift(
-    tpos: np.ndarray, cols: list[int], frames: RobotFrames, rmap: RetargetMap, fps: float,
-    contacts: ContactConfig | None,
-) -> float:  # fmt: skip
-    """Height to add so the floor fitted under the locked targets meets their home height."""
-    if not cols or not frames.floating:
-        return 0.0
-    home_z = np.array([frames.pose(rmap.targets[k].frame, rmap.targets[k].frame_type)
-                       .translation[2] for k in cols])  # fmt: skip
-    rel = tpos[:, cols] - np.concatenate([np.zeros((len(cols), 2)), home_z[:, None]], axis=1)
-    floor = fit_ground(rel, list(range(len(cols))), fps, up_axis=2, config=contacts)
-    return -floor
+def _stance_height(positions: np.ndarray, joint: int, stance: np.ndarray, fps: float,
+                   contacts: ContactConfig | None) -> float:  # fmt: skip
+    """Height [m] of a mocap joint when its foot is planted: the 10th percentile over the
+    stance frames (the lowest foot point, not a constant), or the motion pipeline's ground
+    fit of that joint alone when the clip has too few."""
+    h = positions[stance, joint, UP_AXIS]
+    if h.size >= 3:
+        return float(np.percentile(h, 10))
+    return fit_ground(positions, [joint], fps, up_axis=UP_AXIS, config=contacts)
 
 
 def _lock_stance(tpos: np.ndarray, locked: np.ndarray, home_z: list[float], fps: float) -> None:
