@@ -95,6 +95,12 @@ class StreamConfig:
         watchdog_s: Software watchdog: a tick longer than this turns torque off [s].
         torque_off_retries: Extra attempts per servo to turn torque off at the end.
         handle_signals: Catch SIGINT/SIGTERM (main thread only) to stop cleanly.
+        predict_delay: Give the source the measured angles predicted forward to when its
+            target reaches the servos, ``q + dq * delay``, with ``delay`` the mean time from
+            a tick's start to the end of its goal write over the ticks so far: a controller
+            made in simulation, where the target applies at the instant of the measurement,
+            then sees the state its target acts on (the read, the source's step and the write
+            take 2-4 ms on a 25 Hz arm deploy).
     """
 
     rate_hz: float = 100.0
@@ -107,6 +113,7 @@ class StreamConfig:
     watchdog_s: float = 0.5
     torque_off_retries: int = 3
     handle_signals: bool = True
+    predict_delay: bool = False
 
     def __post_init__(self) -> None:
         if self.rate_hz < 0 or not np.isfinite(self.rate_hz):
@@ -236,6 +243,7 @@ class _Loop:
     clamped: int = 0
     stepped: int = 0
     starts: list[float] = field(default_factory=list)
+    delay_s: float = 0.0  # mean tick start -> goal write end [s]
     q_prev: FloatArray = field(default_factory=lambda: np.zeros(0))
     miss_run: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
 
@@ -356,7 +364,8 @@ class Streamer:
                      "(check power, cable, ID)")
         q_meas = self.cal.to_rad(state.position)
         dq_meas = np.where(state.valid, self.cal.velocity_to_rad_s(state.velocity), 0.0)
-        target = source(q_meas, dq_meas)
+        q_seen = q_meas + dq_meas * loop.delay_s if cfg.predict_delay else q_meas
+        target = source(q_seen, dq_meas)
         if watchdog.fired:
             raise _Stop(StopReason.WATCHDOG,
                         f"a tick took longer than {cfg.watchdog_s} s; torque was turned off")
@@ -373,6 +382,7 @@ class Streamer:
         t_w0 = time.monotonic()
         self.bus.write_goals(self.cal.to_ticks(q_cmd))
         t_w1 = time.monotonic()
+        loop.delay_s += (t_w1 - t_start - loop.delay_s) / (loop.ticks + 1)  # running mean
         loop.q_prev = q_cmd
         current, load = self.cal.effort(state.effort)
         compute = (time.monotonic() - t_start) - (t_read - t_start) - (t_w1 - t_w0)

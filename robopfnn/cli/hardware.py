@@ -702,7 +702,9 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
             bus.verify()
             _connect_imu(source, bus, args.imu_id)
             limits = bus.configure()
-            cfg = StreamConfig(rate_hz=rate, max_step_rad=dflags.max_step, max_ticks=max_ticks)
+            # a controller (not a recording) is fed the state its target will act on
+            cfg = StreamConfig(rate_hz=rate, max_step_rad=dflags.max_step, max_ticks=max_ticks,
+                               predict_delay=scene is not None)
             log.info("deploying %s to %s on %s", what, args.robot, port_name)
             result = Streamer(bus, cfg, args.log, limits, meta={
                 "source": what, "dry_run": bool(args.dry_run)}).run(measured)
@@ -720,7 +722,7 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
     if scene is not None:
         trace = getattr(getattr(source, "base_state", None), "trace", None)
         if trace:  # a legged robot: the joints and base the controller saw, every tick
-            rows = np.array(source.q_trace)
+            rows = np.array(source.q_trace[: len(trace)])  # a failed IMU read ends one short
             bases = np.array([np.r_[b.position, b.quat] for b in trace])
             summary["base_estimate"] = {"position": trace[-1].position.tolist(),
                                         "quat": trace[-1].quat.tolist()}

@@ -1,0 +1,154 @@
+"""Hardware in the loop for a legged robot: the quadruped's deploy on the physics rig, with its
+base state from the OpenCR's IMU on the bus and leg odometry.
+
+For each held-out scene seed S (from 1,000,000) this runs, each command in its own process:
+
+1. ``robopfnn rollout --robot quadruped --seed S --json R.json``: the PFNN in simulated physics,
+   with the simulator's base state;
+2. ``robopfnn mock-rig --robot quadruped --physics --scene-seed S --state-out T.json``: virtual
+   servos and a virtual OpenCR (ID 200) on a MuJoCo simulation of the scene, in real time;
+3. ``robopfnn deploy --robot quadruped --port PTY --scene-seed S --max-step M --max-seconds L``:
+   dynamixel-sdk over the pty, the streaming loop, the PFNN fed the measured servo state and
+   the base state of ``sim.deploy.ImuLegOdometry``; L is the rollout's time limit.
+
+Deploy judges the goal on its own estimate of the base; the rig's truth (T.json, the
+simulated trunk when the rig stops) says whether the robot really got there (within the
+task's 0.15 m) and how far odometry drifted (estimated minus true base position on the
+floor at the end). The result goes to ``--json`` (default bench_hil_legged.json).
+
+Usage: python bench/bench_hil_legged.py [--scenes 10] [--first 1000000] [--max-step 0.12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+CLI = [sys.executable, "-m", "robopfnn"]
+TOLERANCE_M = 0.15
+"""The legged task's goal tolerance."""
+
+
+def _rollout(seed: int, out: Path) -> dict[str, Any]:
+    path = out / f"rollout_{seed}.json"
+    proc = subprocess.run([*CLI, "rollout", "--robot", "quadruped", "--seed", str(seed),
+                           "--json", str(path)], capture_output=True, text=True, timeout=300)
+    if not path.exists():
+        raise RuntimeError(f"rollout {seed} failed: {proc.stderr[-500:]}")
+    r = json.loads(path.read_text())
+    return {"success": bool(r["success"]), "time_s": r["time_s"], "steps": r["steps"],
+            "final_error_m": r["final_error_m"], "fell": r["fell"], "goal": r["goal"]}
+
+
+def _deploy(seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, Any]:
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    truth = out / f"truth_{seed}.json"
+    rig = subprocess.Popen([*CLI, "mock-rig", "--robot", "quadruped", "--physics",
+                            "--scene-seed", str(seed), "--state-out", str(truth)],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+    try:
+        assert rig.stdout is not None
+        pty = rig.stdout.readline().strip()
+        if not pty:
+            raise RuntimeError(f"mock-rig {seed} printed no port")
+        log = out / f"deploy_{seed}.csv"
+        t0 = time.monotonic()
+        proc = subprocess.run([*CLI, "deploy", "--robot", "quadruped", "--port", pty,
+                               "--scene-seed", str(seed), "--max-step", str(max_step),
+                               "--max-seconds", f"{limit_s:.2f}", "--log", str(log)],
+                              capture_output=True, text=True, timeout=600, env=env)
+        wall = time.monotonic() - t0
+    finally:
+        rig.terminate()
+        rig.wait(timeout=30)
+    summary_path = log.with_suffix(".json")
+    if not summary_path.exists() or not truth.exists():
+        raise RuntimeError(f"deploy {seed} wrote no summary: {proc.stderr[-800:]}")
+    s = json.loads(summary_path.read_text())
+    t = json.loads(truth.read_text())
+    v = s.get("goal_verdict") or {}
+    est = s["base_estimate"]["position"]
+    true = t["base_position"]
+    goal = v.get("goal", [math.nan, math.nan])
+    true_error = math.dist(true[:2], goal[:2])
+    return {"success": proc.returncode == 0, "reason": s["reason"],
+            "reached_estimated": s.get("reached"),
+            "final_error_estimated_m": s.get("final_error_m"),
+            "final_error_true_m": true_error, "reached_true": true_error < TOLERANCE_M,
+            "drift_m": math.dist(est[:2], true[:2]), "drift_z_m": est[2] - true[2],
+            "true_upright": _up_z(t["base_quat"]) > 0.5,
+            "time_s": s["ticks"] * s["period_mean_s"], "ticks": s["ticks"],
+            "overruns": s["overruns"], "period_mean_s": s["period_mean_s"],
+            "step_limited": s["step_limited"], "fall_ticks": v.get("fall_ticks"),
+            "obstacle_contact_ticks": v.get("obstacle_contact_ticks"), "wall_s": wall}
+
+
+def _up_z(quat: list[float]) -> float:
+    """World z of the base's up axis."""
+    x, y = quat[1], quat[2]
+    return 1.0 - 2.0 * (x * x + y * y)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", type=int, default=10)
+    ap.add_argument("--first", type=int, default=1_000_000)
+    ap.add_argument("--max-step", type=float, default=0.12,
+                    help="deploy --max-step [rad per tick] (0.12: the XL430-W250's no-load "
+                         "speed, 57 rpm, over one 20 ms tick)")
+    ap.add_argument("--json", type=Path, default=Path("bench_hil_legged.json"))
+    args = ap.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_hil_legged_") as tmp:
+        out = Path(tmp)
+        for seed in range(args.first, args.first + args.scenes):
+            r = _rollout(seed, out)
+            d = _deploy(seed, out, args.max_step, _time_limit(seed))
+            rows.append({"seed": seed, "rollout": r, "deploy": d})
+            print(f"seed {seed}: rollout {'ok  ' if r['success'] else 'FAIL'} "
+                  f"{r['time_s']:5.2f} s | deploy {'ok  ' if d['success'] else 'FAIL'} "
+                  f"{d['time_s']:5.2f} s, {d['reason']}, "
+                  f"est {d['final_error_estimated_m'] * 100:5.1f} cm, true "
+                  f"{d['final_error_true_m'] * 100:5.1f} cm, drift {d['drift_m'] * 100:5.1f} cm, "
+                  f"{d['overruns']} overruns", flush=True)
+    both = [x for x in rows if x["rollout"]["success"]]
+    kept = sum(x["deploy"]["success"] for x in both)
+    truly = sum(x["deploy"]["success"] and x["deploy"]["reached_true"] for x in both)
+    drifts = sorted(x["deploy"]["drift_m"] for x in rows)
+    result = {
+        "scenes": len(rows), "rollout_successes": len(both), "max_step_rad": args.max_step,
+        "deploy_successes_where_rollout_succeeds": kept,
+        "deploy_truly_within_tolerance_where_rollout_succeeds": truly,
+        "drift_m": {"median": drifts[len(drifts) // 2], "max": drifts[-1],
+                    "mean": sum(drifts) / len(drifts)},
+        "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                    "cpus": os.cpu_count(), "processor": platform.processor()},
+        "per_scene": rows,
+    }
+    args.json.write_text(json.dumps(result, indent=1))
+    print(f"deploy reached the goal (by its estimate) on {kept} of the {len(both)} scenes where "
+          f"rollout succeeded, truly (rig truth) on {truly}; drift median "
+          f"{result['drift_m']['median'] * 100:.1f} cm, max {drifts[-1] * 100:.1f} cm; {args.json}")
+    return 0
+
+
+def _time_limit(seed: int) -> float:
+    """The legged task's time limit on scene ``seed`` [s] (it scales with the route)."""
+    from sim.task import task_for
+
+    task = task_for("quadruped")
+    stage = task.stage(task.scene(seed))
+    return float(stage.time_limit_s(task.rollout_config().settings()))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,138 @@
+"""A legged robot's base state on a rig: the physics plant's IMU against its trunk, the
+OpenCR's registers against the plant, leg odometry against the simulated walk, and a short
+deploy of the quadruped PFNN on the physics rig through the bus."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+import models_xml
+from hardware import opencr as oc
+from hardware.bus import Bus
+from hardware.mock_rig import MockRig, MockRigConfig
+from hardware.mock_rig.opencr import VirtualOpenCR
+from hardware.port import open_port
+from hardware.servo_map import load_servo_map
+from hardware.stream import StopReason, StreamConfig, Streamer
+from sim.deploy import PFNNTargetSource, imu_odometry
+from sim.physics_rig import physics_plant
+from sim.rollout import run_episode
+from sim.task import task_for
+
+TASK = task_for("quadruped")
+SEED = 1_000_000
+
+
+def _walked_plant(steps: int = 40):
+    """The physics plant of the scene, its trunk tilted and spinning a little, stepped."""
+    plant = physics_plant(TASK.scene(SEED))
+    d = plant.data
+    d.qvel[3:6] = [0.4, -0.3, 0.8]  # free joint: body-frame angular velocity
+    for _ in range(steps):
+        mujoco.mj_step(plant.model, d)
+    return plant
+
+
+def test_the_plants_imu_is_its_trunk() -> None:
+    plant = _walked_plant()
+    d = plant.data
+    r = plant.imu()
+    assert np.array_equal(r.gyro, d.qvel[3:6])
+    assert np.allclose(oc.rpy_to_quat(r.rpy) * np.sign(d.qpos[3]), d.qpos[3:7], atol=1e-12)
+    # standing still on the floor: the accelerometer reads gravity's reaction, base frame
+    rest = physics_plant(TASK.scene(SEED))
+    for _ in range(1500):
+        mujoco.mj_step(rest.model, rest.data)
+    rot = rest.data.xmat[rest.model.jnt_bodyid[0]].reshape(3, 3)
+    assert np.allclose(rest.imu().acc, rot.T @ [0, 0, 9.81], atol=0.1)
+
+
+def test_the_opencr_registers_hold_the_plant_up_to_resolution() -> None:
+    plant = _walked_plant()
+    board = VirtualOpenCR(source=plant.imu)
+    _, data = board.read(*oc.IMU_BLOCK)
+    r, truth = oc.decode_imu_block(data), plant.imu()
+    assert np.all(np.abs(r.gyro - truth.gyro) <= oc.GYRO_UNIT_RAD_S / 2 + 1e-12)
+    assert np.all(np.abs(r.acc - truth.acc) <= oc.ACC_UNIT_M_S2 / 2 + 1e-12)
+    assert np.all(np.abs(r.rpy - truth.rpy) <= oc.RPY_UNIT_RAD / 2 + 1e-12)
+
+
+class _RegisterImu:
+    """The simulated trunk through the OpenCR's registers (quantised as on the wire)."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self.data: mujoco.MjData | None = None
+
+    def read(self) -> oc.ImuReading:
+        assert self.data is not None
+        d = self.data
+        truth = oc.ImuReading(d.qvel[3:6].copy(), np.zeros(3), oc.quat_to_rpy(d.qpos[3:7]))
+        return oc.decode_imu_block(oc.encode_imu_block(truth))
+
+
+def test_odometry_follows_the_simulated_walk() -> None:
+    """The PFNN walks the scene in physics for 3 s; the driver, fed the measured joints and
+    the IMU's registers, matches the trunk: attitude and gyro to register resolution, the
+    position within 8 cm of the more than 0.3 m walked."""
+    scene = TASK.scene(SEED)
+    stage = TASK.stage(scene)
+    policy = stage.pfnn()
+    imu = _RegisterImu(stage.model)
+    base = imu_odometry(stage, policy, imu)
+    jnt = stage.model.actuator_trnid[:, 0]
+    qa, va = stage.model.jnt_qposadr[jnt], stage.model.jnt_dofadr[jnt]
+    worst = {"att": 0.0, "gyro": 0.0, "pos": 0.0}
+
+    def hook(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        imu.data = data
+        b = base(data.qpos[qa].copy(), data.qvel[va].copy())
+        dq = np.abs(np.dot(b.quat, data.qpos[3:7]))
+        worst["att"] = max(worst["att"], 2 * np.arccos(min(1.0, dq)))
+        worst["gyro"] = max(worst["gyro"], float(np.abs(b.gyro - data.qvel[3:6]).max()))
+        worst["pos"] = max(worst["pos"], float(np.linalg.norm(b.position - data.qpos[0:3])))
+
+    cfg = TASK.rollout_config(max_time_s=3.0)
+    run_episode(scene, policy, cfg, stage=stage, on_frame=hook)
+    walked = float(np.linalg.norm(base.trace[-1].position[:2] - base.trace[0].position[:2]))
+    assert walked > 0.3
+    assert worst["att"] < 1.5 * np.sqrt(3) * oc.RPY_UNIT_RAD
+    assert worst["gyro"] <= oc.GYRO_UNIT_RAD_S / 2 + 1e-12
+    # 5.6 cm measured: the simulated feet slip (their contact points move 7.5 cm/s on
+    # average while in contact); an odometry that stood still would be off by the 0.3 m+
+    assert worst["pos"] < 0.08
+
+
+def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
+    """The quadruped PFNN through dynamixel-sdk, the streaming loop and the OpenCR's IMU on
+    the bus of a physics rig: it walks, its estimate follows the simulated trunk."""
+    scene = TASK.scene(SEED)
+    plant = physics_plant(scene)
+    servo_map = load_servo_map(models_xml.servos_toml("quadruped"))
+    rig = MockRig.from_servo_map(servo_map, MockRigConfig(baudrate=servo_map.baudrate),
+                                 plant=plant, devices=[VirtualOpenCR(source=plant.imu)])
+    rig.start()
+    stage = TASK.stage(scene)
+    policy = stage.pfnn()
+    base = imu_odometry(stage, policy)
+    source = PFNNTargetSource(stage, policy, base_state=base)
+    bus = Bus(open_port(rig.port_path, servo_map.baudrate, 20.0), servo_map)
+    try:
+        bus.verify()
+        base.imu = oc.OpenCRImu(bus)
+        base.imu.verify()
+        limits = bus.configure()
+        start = plant.base_pose()[0]
+        result = Streamer(bus, StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=100),
+                          tmp_path / "log.csv", limits).run(source)
+        true = plant.base_pose()[0]
+    finally:
+        bus.close()
+        rig.close()
+    assert result.reason is StopReason.MAX_TICKS and result.torque_off_failed == ()
+    assert len(base.trace) == 100
+    assert np.linalg.norm(true[:2] - start[:2]) > 0.1  # it walked
+    assert np.linalg.norm(base.trace[-1].position[:2] - true[:2]) < 0.1
