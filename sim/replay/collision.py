@@ -81,6 +81,87 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         return mink.limits.Constraint(G=np.array(rows), h=np.array(bounds))
 
 
+class FloorLimit(mink.Limit):
+    """Keep every robot geom at least ``minimum_distance_from_floor`` [m] above a flat floor.
+
+    The same velocity damper as :class:`CollisionLimit` on the height ``z`` of each geom's
+    lowest point (sphere, capsule, box and cylinder exactly, other shapes by their bounding
+    sphere), computed for all geoms at once: one IK step may lower that point by at most
+    ``gain (z - d_min)``, and only geoms lower than ``detection_m`` enter the QP.
+
+    Args:
+        model: The robot in its scene.
+        geoms: Robot geoms to keep up.
+        floor_z: Height of the floor plane [m].
+        minimum_distance_from_floor: ``d_min`` [m] (negative: that much below is allowed).
+        detection_m: Height under which a geom enters the QP [m].
+        gain: Fraction of the clearance one step may close [-].
+    """
+
+    def __init__(self, model: mujoco.MjModel, geoms: list[int], floor_z: float = 0.0,
+                 minimum_distance_from_floor: float = 0.0, detection_m: float = 0.05,
+                 gain: float = 0.85) -> None:  # fmt: skip
+        self.model = model
+        self.geoms = np.array(geoms, dtype=int)
+        self.floor_z = floor_z
+        self.d_min = minimum_distance_from_floor
+        self.detection_m = detection_m
+        self.gain = gain
+        self.held_bodies: frozenset[int] = frozenset()
+        self._jacp = np.zeros((3, model.nv))
+        t = model.geom_type[self.geoms]
+        self._kind = np.select(
+            [t == mujoco.mjtGeom.mjGEOM_SPHERE, t == mujoco.mjtGeom.mjGEOM_CAPSULE,
+             t == mujoco.mjtGeom.mjGEOM_BOX, t == mujoco.mjtGeom.mjGEOM_CYLINDER],
+            [0, 1, 2, 3], 4)  # fmt: skip
+        self._size = model.geom_size[self.geoms]
+        self._rbound = model.geom_rbound[self.geoms]
+
+    def lowest_points(self, data: mujoco.MjData) -> np.ndarray:
+        """World positions ``(G, 3)`` [m] of each geom's lowest point."""
+        c = data.geom_xpos[self.geoms]
+        rot = data.geom_xmat[self.geoms].reshape(-1, 3, 3)
+        size, kind = self._size, self._kind
+        axis = rot[:, :, 2]
+        down = -np.sign(axis[:, 2:3])  # the end of the axis that points down
+        p = c.copy()
+        # capsule and cylinder: the lower end of the axis
+        cap = (kind == 1) | (kind == 3)
+        p[cap] += down[cap] * size[cap, 1:2] * axis[cap]
+        p[kind == 1, 2] -= size[kind == 1, 0]
+        p[kind == 0, 2] -= size[kind == 0, 0]
+        cyl = kind == 3  # the rim point of the lower cap furthest down
+        if cyl.any():
+            radial = -(np.eye(3)[2] - axis[cyl, 2:3] * axis[cyl])
+            n = np.linalg.norm(radial, axis=1, keepdims=True)
+            p[cyl] += np.where(n > 1e-9, radial / np.maximum(n, 1e-12), 0.0) * size[cyl, :1]
+        box = kind == 2
+        if box.any():
+            sign = -np.sign(rot[box, 2, :])  # (B, 3): each box axis towards the floor
+            p[box] += np.einsum("bij,bj->bi", rot[box], sign * size[box])
+        other = kind == 4
+        p[other, 2] -= self._rbound[other]
+        return p
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
+                                ) -> mink.limits.Constraint:  # fmt: skip
+        model, data = self.model, configuration.data
+        pts = self.lowest_points(data)
+        z = pts[:, 2] - self.floor_z
+        near = np.flatnonzero(z < self.detection_m)
+        rows, bounds = [], []
+        for i in near:
+            body = int(model.geom_bodyid[self.geoms[i]])
+            if body in self.held_bodies:
+                continue
+            mujoco.mj_jac(model, data, self._jacp, None, pts[i], body)
+            rows.append(-self._jacp[2].copy())
+            bounds.append(self.gain * (z[i] - self.d_min))
+        if not rows:
+            return mink.limits.Constraint()
+        return mink.limits.Constraint(G=np.array(rows), h=np.array(bounds))
+
+
 def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
     """Robot collision geom pairs MuJoCo would test for contact: contype/conaffinity match,
     different bodies, not parent and child, not excluded in the MJCF, and apart at home."""
@@ -181,6 +262,20 @@ def floor_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
     classes = GeomClasses(model)
     return [(int(a), int(b)) for a in classes.robot for b in classes.floor
             if _bits_match(model, int(a), int(b))]  # fmt: skip
+
+
+def flat_floor_z(model: mujoco.MjModel, floor_geoms: list[int]) -> float | None:
+    """Height [m] of the floor when it is one horizontal plane, else None."""
+    if len(floor_geoms) != 1:
+        return None
+    g = floor_geoms[0]
+    if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or model.geom_bodyid[g] != 0:
+        return None
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    if data.geom_xmat[g][8] < 1 - 1e-9:  # its normal is not +z
+        return None
+    return float(data.geom_xpos[g][2])
 
 
 def _bits_match(model: mujoco.MjModel, a: int, b: int) -> bool:

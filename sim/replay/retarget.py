@@ -7,13 +7,15 @@ Per clip frame, warm-started from the previous solution (the first from the robo
    the subject's directions;
 2. **positions**: the stage-2 costs (positions, feet heavy) put the frames on their targets.
 
-Each stage runs a few differential-IK steps (:func:`mink.solve_ik`, DAQP) under
-:class:`mink.ConfigurationLimit` (the joint ranges narrowed to the servo ranges, the actuators'
-``ctrlrange``), :class:`mink.CollisionAvoidanceLimit` between every pair of robot collision
-geoms MuJoCo itself would collide (self-collision), and :class:`mink.VelocityLimit` at the
-servos' no-load speeds: a frame may move each joint by at most ``speed * max_stretch /
-fps``; :mod:`sim.replay.timing` then stretches time where the motion is faster than the
-servos (so ``max_stretch`` is the most one frame can be slowed down).
+Each stage runs a few differential-IK steps (:func:`sim.replay.step.solve_step`, DAQP),
+stopping early once a step no longer moves, with the joint ranges narrowed to the servo
+ranges (the actuators' ``ctrlrange``) and the servos' no-load speeds as bounds on each
+step (a frame may move each joint by at most ``speed * max_stretch / fps``;
+:mod:`sim.replay.timing` then stretches time where the motion is faster than the servos, so
+``max_stretch`` is the most one frame can be slowed down), and the collision limits of
+:mod:`sim.replay.collision` (robot geom pairs that can meet, and the floor for a floating
+base). Stance feet are pinned by :mod:`sim.replay.pins`. A clip faster than ``ik_rate_hz``
+is solved on every n-th frame (and around every stance change) and interpolated between.
 """
 
 from __future__ import annotations
@@ -31,12 +33,15 @@ from robopfnn.errors import ConfigError
 from robopfnn.params import check_fields, param
 from sim.replay.collision import (
     CollisionLimit,
+    FloorLimit,
+    flat_floor_z,
     floor_pairs,
     reachable_pairs,
     self_collision_pairs,
 )
 from sim.replay.maps import RetargetMap, check_robot
 from sim.replay.pins import PointPin, pin_pose_here, pose_pin
+from sim.replay.step import JointBox, solve_step
 from sim.replay.targets import TargetTrajectory
 from sim.robot import actuated_joint_names, home_key_id
 
@@ -63,15 +68,15 @@ class RetargetConfig:
         lock_tolerance_m: Distance from its lock at which a landing foot is pinned [m].
     """
 
-    stage1_iterations: int = param(2, "IK steps of the orientation stage per frame", ge=0, le=50)
-    stage2_iterations: int = param(4, "IK steps of the position stage per frame", ge=1, le=50)
+    stage1_iterations: int = param(1, "IK steps of the orientation stage per frame", ge=0, le=50)
+    stage2_iterations: int = param(3, "IK steps of the position stage per frame", ge=1, le=50)
     max_stretch: float = param(4.0, "most one frame may be slowed by the velocity limit", ge=1,
                                le=100)  # fmt: skip
     damping: float = param(1e-3, "damping of the IK QP", ge=0, le=10)
     collision_margin_m: float = param(0.005, "distance kept between robot geoms [m]", ge=0, le=0.1)
-    collision_detection_m: float = param(0.05, "geom pairs nearer than this enter the IK [m]",
+    collision_detection_m: float = param(0.025, "geom pairs nearer than this enter the IK [m]",
                                          gt=0, le=0.5)  # fmt: skip
-    ik_rate_hz: float = param(30.0, "IK solves per second of clip; frames between are "
+    ik_rate_hz: float = param(60.0, "IK solves per second of clip; frames between are "
                               "interpolated", gt=0, le=1000)  # fmt: skip
     converged_rad: float = param(1e-4, "a stage stops when a step moves no joint more [rad]",
                                  gt=0, le=0.1)  # fmt: skip
@@ -160,23 +165,16 @@ class Retargeter:
         self.posture.set_target(self.q_home)
         pairs = reachable_pairs(self.model, self_collision_pairs(self.model),
                                 self.cfg.collision_margin_m + _REACH_SLACK_M)  # fmt: skip
-        self.limits: list[mink.Limit] = [mink.ConfigurationLimit(self.model)]
+        self.box = JointBox(self.model, self.joint_speeds)
+        self.limits: list[CollisionLimit | FloorLimit] = []
         if pairs:
             self.limits.append(CollisionLimit(
                 self.model, geom_pairs=[([a], [b]) for a, b in pairs],
                 minimum_distance_from_collisions=self.cfg.collision_margin_m,
                 collision_detection_distance=self.cfg.collision_detection_m,
             ))  # fmt: skip
-        floor = floor_pairs(self.model) if self.floating else []
-        if floor:  # no part of a standing robot below the floor, whatever the clip's feet do
-            self.limits.append(CollisionLimit(
-                self.model, geom_pairs=[([a], [b]) for a, b in floor],
-                minimum_distance_from_collisions=-_FLOOR_GIVE_M,
-                collision_detection_distance=self.cfg.collision_detection_m,
-            ))  # fmt: skip
-        self._no_speed_limits = list(self.limits)
-        if self.joint_speeds:
-            self.limits.append(mink.VelocityLimit(self.model, self.joint_speeds))
+        if self.floating:  # no part of a standing robot below the floor, whatever the clip
+            self.limits.append(self._floor_limit())
         self._lockable = [k for k, t in enumerate(rmap.targets) if t.contact is not None]
         self._pins = {k: PointPin(self.model, rmap.targets[k].frame, rmap.targets[k].frame_type)
                       for k in self._lockable}  # fmt: skip
@@ -186,6 +184,16 @@ class Retargeter:
                                            rmap.targets[k].frame_type)
                             for k in self._lockable}  # fmt: skip
         self._stats = _Stats()
+
+    def _floor_limit(self) -> CollisionLimit | FloorLimit:
+        pairs = floor_pairs(self.model)
+        z = flat_floor_z(self.model, sorted({b for _, b in pairs}))
+        if z is not None:
+            return FloorLimit(self.model, sorted({a for a, _ in pairs}), z, -_FLOOR_GIVE_M,
+                              self.cfg.collision_detection_m)  # fmt: skip
+        return CollisionLimit(self.model, geom_pairs=[([a], [b]) for a, b in pairs],
+                              minimum_distance_from_collisions=-_FLOOR_GIVE_M,
+                              collision_detection_distance=self.cfg.collision_detection_m)
 
     def _stage_tasks(self, stage: int, pinned: set[int]) -> list[mink.Task]:
         """Soft tasks of a stage; pinned targets are constraints instead and left out."""
@@ -239,9 +247,9 @@ class Retargeter:
             self._hold(pinned)
             landing = [k for k in self._lockable if locked[k] and k not in pinned]
             if i == 0:  # the way from home to the first pose is no part of the clip: no speed
-                self._solve(_FIRST_FRAME_ITERATIONS, dt, self._no_speed_limits, pinned)
+                self._solve(_FIRST_FRAME_ITERATIONS, dt, False, pinned)
             else:
-                self._solve(iters, dt, self.limits, pinned)
+                self._solve(iters, dt, True, pinned)
             if landing:
                 self._land(traj, f, landing, dt, pinned, first=i == 0)
             for k in landing:
@@ -261,22 +269,21 @@ class Retargeter:
     def _land(self, traj: TargetTrajectory, f: int, landing: list[int], dt: float,
               pinned: set[int], first: bool) -> None:  # fmt: skip
         """Extra position steps until every landing target is on its lock."""
-        limits = self._no_speed_limits if first else self.limits
         for _ in range(self.cfg.touchdown_iterations):
             far = [k for k in landing
                    if np.linalg.norm(self._pins[k].position(self.conf) - traj.positions[f, k])
                    > self.cfg.lock_tolerance_m]  # fmt: skip
             if not far:
                 return
-            if self._step(self._stage_tasks(1, pinned), dt, limits, pinned) < self.cfg.converged_rad:
+            moved = self._step(self._stage_tasks(1, pinned), dt, not first, pinned)
+            if moved < self.cfg.converged_rad:
                 return
 
     def _hold(self, pinned: set[int]) -> None:
         """Tell the collision limits which bodies the pins hold."""
         held = frozenset(self._pin_bodies[k] for k in pinned)
         for lim in self.limits:
-            if isinstance(lim, CollisionLimit):
-                lim.held_bodies = held
+            lim.held_bodies = held
 
     def _pin_here(self, k: int) -> None:
         pin = self._pins[k]
@@ -287,33 +294,33 @@ class Retargeter:
     def _constraints(self, pinned: set[int]) -> list[mink.Task]:
         return [self._pose_pins.get(k, self._pins[k]) for k in sorted(pinned)]
 
-    def _step(self, tasks: list[mink.Task], dt: float, limits: list[mink.Limit],
-              pinned: set[int]) -> float:  # fmt: skip
-        """One IK step; returns its largest joint change [rad] (0 when it failed)."""
+    def _step(self, tasks: list[mink.Task], dt: float, speed: bool, pinned: set[int]) -> float:
+        """One IK step (``speed``: within the servo speeds); returns its largest joint change
+        [rad] (0 when it failed)."""
         self._stats.steps += 1
         cons = self._constraints(pinned)
+        box = self.box.bounds(self.conf.q, dt, speed)
         try:
-            v = mink.solve_ik(self.conf, tasks, dt, "daqp", damping=self.cfg.damping,
-                              limits=limits, constraints=cons or None)  # fmt: skip
+            v = solve_step(self.conf, tasks, dt, box, self.limits, cons, self.cfg.damping)
         except mink.NoSolutionFound:
-            v = self._step_fallback(tasks, dt, limits, cons) if cons else None
+            v = self._step_fallback(tasks, dt, box, cons) if cons else None
             if v is None:
                 self._stats.failures += 1
                 return 0.0
         self.conf.integrate_inplace(v, dt)
         return float(np.max(np.abs(v))) * dt
 
-    def _step_fallback(self, tasks: list[mink.Task], dt: float, limits: list[mink.Limit],
-                       cons: list[mink.Task]) -> np.ndarray | None:  # fmt: skip
+    def _step_fallback(self, tasks: list[mink.Task], dt: float,
+                       box: tuple[np.ndarray, np.ndarray], cons: list[mink.Task]
+                       ) -> np.ndarray | None:  # fmt: skip
         """A step the pins made infeasible: first with the collision limits relaxed (the
         pins' drift correction moving a geom inside the margin), then with the pins held
         as heavy soft tasks (a pinned leg at its range)."""
-        colliders = [lim for lim in limits if isinstance(lim, CollisionLimit)]
+        colliders = [lim for lim in self.limits if isinstance(lim, CollisionLimit)]
         for lim in colliders:
             lim.relaxed = True
         try:
-            return mink.solve_ik(self.conf, tasks, dt, "daqp", damping=self.cfg.damping,
-                                 limits=limits, constraints=cons)  # fmt: skip
+            return solve_step(self.conf, tasks, dt, box, self.limits, cons, self.cfg.damping)
         except mink.NoSolutionFound:
             pass
         finally:
@@ -321,18 +328,17 @@ class Retargeter:
                 lim.relaxed = False
         self._stats.releases += 1
         try:
-            return mink.solve_ik(self.conf, [*tasks, *_heavy(cons)], dt, "daqp",
-                                 damping=self.cfg.damping, limits=limits)  # fmt: skip
+            return solve_step(self.conf, [*tasks, *_heavy(cons)], dt, box, self.limits, (),
+                              self.cfg.damping)  # fmt: skip
         except mink.NoSolutionFound:
             return None
 
-    def _solve(self, iters: tuple[int, int], dt: float, limits: list[mink.Limit],
-               pinned: set[int]) -> None:  # fmt: skip
+    def _solve(self, iters: tuple[int, int], dt: float, speed: bool, pinned: set[int]) -> None:
         """Run both stages on the current targets, each until its steps stop moving."""
         for stage in (0, 1):
             tasks = self._stage_tasks(stage, pinned)  # the tasks are shared: costs per stage
             for _ in range(iters[stage]):
-                if self._step(tasks, dt, limits, pinned) < self.cfg.converged_rad:
+                if self._step(tasks, dt, speed, pinned) < self.cfg.converged_rad:
                     break
 
 
@@ -344,14 +350,16 @@ def _frame_body(model: mujoco.MjModel, name: str, kind: str) -> int:
 
 def ik_frames(locked: np.ndarray, fps: float, rate_hz: float) -> list[int]:
     """Clip frames the IK solves: one every ``fps / rate_hz`` (all of them when the clip is
-    no faster than ``rate_hz``), the last, and every frame on which a stance lock begins or
-    ends, so a pin is set and released on its own frame. ``locked`` is ``(F, K)`` bool."""
+    no faster than ``rate_hz``), the last, and both frames around every change of a stance
+    lock, so a pin is set on the frame of touchdown and held up to the last stance frame
+    (no stance frame is interpolated towards a lifted foot). ``locked`` is ``(F, K)``
+    bool."""
     n = len(locked)
     step = max(1, int(fps / rate_hz + 0.01))  # BVH frame times are rounded (60 fps: 59.9999)
     keep = set(range(0, n, step)) | {n - 1}
     if locked.size:
         change = np.flatnonzero(np.any(locked[1:] != locked[:-1], axis=1)) + 1
-        keep |= {int(c) for c in change}
+        keep |= {int(c) for c in change} | {int(c) - 1 for c in change}
     return sorted(keep)
 
 
