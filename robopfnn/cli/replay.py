@@ -1,10 +1,10 @@
 """``robopfnn replay``: a BVH clip retargeted onto a robot, played in sim and on the rig.
 
 ``robopfnn replay CLIP.bvh --robot arm|biped|quadruped [--map FILE] [--mode kinematic|dynamic]
-[--start S --end E] [--speed F] [--video out.mp4] [--json out.json] [-o clip.npz]
-[--port P | --dry-run]``: labels the clip (:mod:`robopfnn.motion.labelling`), retargets it by
-IK (:mod:`sim.replay`) with the shipped map of its skeleton (``models_xml/<robot>/maps/``) or
-``--map``, prints a one-line JSON summary and writes what was asked. With ``--port`` or
+[--base free|fixed|supported] [--start S --end E] [--speed F] [--video out.mp4]
+[--json out.json] [-o clip.npz] [--port P | --dry-run]``: labels the clip
+(:mod:`robopfnn.motion.labelling`), retargets it by IK (:mod:`sim.replay`) with the shipped
+map of its skeleton (``models_xml/<robot>/maps/``) or ``--map``, prints a one-line JSON summary and writes what was asked. With ``--port`` or
 ``--dry-run`` the joint trajectory (home -> first pose at servo speed, then the clip) streams
 through the bridge's safe loop, exactly as ``robopfnn deploy --trajectory`` streams a file.
 Exit code 0 when everything ran (and streamed), 1 when streaming stopped early.
@@ -38,6 +38,10 @@ class ReplayOptions:
     robot: Literal["arm", "biped", "quadruped"] = param("arm", "robot to replay on")
     mode: Literal["kinematic", "dynamic"] = param(
         "kinematic", "kinematic: the retargeted poses; dynamic: tracked in physics"
+    )
+    base: Literal["free", "fixed", "supported"] = param(
+        "free", "dynamic mode, legged robots: free (on its feet), fixed (welded where it "
+        "starts) or supported (a soft harness along the kinematic base path)"
     )
     start: float = param(0.0, "clip start [s]", ge=0, le=1e5)
     end: float | None = param(None, "clip end [s] (default: its end)", gt=0, le=1e5)
@@ -121,15 +125,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.port is not None and args.dry_run:
         raise ConfigError("give at most one of --port P or --dry-run")
     from robopfnn.motion.labelling import label_file
-    from sim.replay.maps import load_map, shipped_map_path
+    from sim.replay.maps import load_map, replay_model, shipped_map_path
     from sim.replay.metrics import kinematic_metrics
     from sim.replay.pipeline import retarget_clip
-    from sim.robot import load_model
 
     clip = crop(label_file(args.clip), opts.start, opts.end)
     map_path = args.map or shipped_map_path(opts.robot, _skeleton_map(clip.skeleton, opts.robot))
     rmap = load_map(map_path)
-    model = load_model(opts.robot)
+    model = replay_model(opts.robot, rmap)
     rc = retarget_clip(
         clip,
         opts.robot,
@@ -149,7 +152,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if opts.mode == "dynamic":
         from sim.replay.playback import dynamic_metrics
 
-        summary.update(dynamic_metrics(rc))
+        summary.update(dynamic_metrics(rc, base=opts.base))
     if args.output is not None:
         from robopfnn.motion.clip import save_clip
         from sim.replay.export import to_clip

@@ -385,17 +385,27 @@ def check_robot(rmap: RetargetMap, model: mujoco.MjModel, robot: str) -> None:
         )
 
 
-def replay_model(robot: str, rmap: RetargetMap) -> mujoco.MjModel:
+SUPPORT_BODY = "replay_support"
+"""Mocap body a supported base is welded to (:func:`replay_model`)."""
+
+
+def replay_model(robot: str, rmap: RetargetMap, support: tuple[float, float] | None = None
+                 ) -> mujoco.MjModel:  # fmt: skip
     """The scene of ``robot`` compiled with the map's ``[[site]]`` frames added.
+
+    Args:
+        robot: Robot name.
+        rmap: The map.
+        support: For a floating base, ``(time constant [s], damping ratio [-])`` of a weld
+            from the base to a mocap body :data:`SUPPORT_BODY` (a harness that holds the
+            base where the mocap body is put); None: no harness.
 
     Raises :class:`MapError` naming a site whose body the robot lacks or whose name it
     already uses.
     """
-    from sim.robot import robot_spec
+    from sim.robot import robot_info, robot_spec
 
     spec = robot_spec(robot)
-    if not rmap.sites:
-        return spec.compile()
     bodies = {b.name for b in spec.bodies}
     have = {s.name for s in spec.sites}
     bad = [f"{s.name} (no body {s.body!r})" for s in rmap.sites if s.body not in bodies]
@@ -407,4 +417,17 @@ def replay_model(robot: str, rmap: RetargetMap) -> mujoco.MjModel:
         site.name = s.name
         site.pos = list(s.pos)
         site.group = 5  # hidden, as the robots' own frame sites
+    if support is not None:
+        base = spec.body(robot_info(robot).base_body)
+        holder = spec.worldbody.add_body()
+        holder.name = SUPPORT_BODY
+        holder.mocap = True
+        holder.pos = list(base.pos)
+        holder.quat = list(base.quat)
+        weld = spec.add_equality()
+        weld.type = mujoco.mjtEq.mjEQ_WELD
+        weld.objtype = mujoco.mjtObj.mjOBJ_BODY
+        weld.name1 = SUPPORT_BODY
+        weld.name2 = base.name
+        weld.solref = [support[0], support[1]]
     return spec.compile()

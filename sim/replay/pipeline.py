@@ -40,6 +40,7 @@ class RetargetedClip:
         floor_shift_m: Height added to the base to put the lowest stance foot on the floor [m].
         ik_steps: IK steps taken.
         pin_releases: IK steps on which stance pins were held softly.
+        rmap: The map it was retargeted with.
     """
 
     robot: str
@@ -52,6 +53,7 @@ class RetargetedClip:
     floor_shift_m: float
     ik_steps: int = 0
     pin_releases: int = 0
+    rmap: RetargetMap | None = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -104,7 +106,7 @@ def retarget_clip(
     q = qpos[:, model.jnt_qposadr[model.actuator_trnid[:, 0]]]
     t_s = stretched_times(q, 1.0 / (clip.fps * speed), v)
     return RetargetedClip(robot, model, qpos, t_s, traj, speed, result.qp_failures, shift,
-                          result.ik_steps, result.pin_releases)  # fmt: skip
+                          result.ik_steps, result.pin_releases, rmap)  # fmt: skip
 
 
 def lowest_points(model: mujoco.MjModel, qpos: np.ndarray, geoms: tuple[str, ...]) -> np.ndarray:

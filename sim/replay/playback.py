@@ -2,27 +2,44 @@
 
 Kinematic playback is the configurations themselves, interpolated at the stretched times.
 Dynamic playback tracks the joint trajectory with the position actuators in physics
-(:class:`sim.env.Env`), from the first pose at rest; a legged robot stands on its own feet
-(free base), and the result says whether it stayed ``upright`` (its base's up axis within
-60 degrees of vertical on every step) and how far its frames were from the kinematic ones.
+(:class:`sim.env.Env`), from the first pose at rest, and says how far the robot's frames
+were from the kinematic ones. A legged robot's base is one of (``base``, said in the output):
+
+- ``free``: it stands on its own feet, and ``upright`` says whether its base's up axis stayed
+  within 60 degrees of the kinematic replay's on every step (did not fall);
+- ``fixed``: welded where it starts (a stand), for upper-body motions in place;
+- ``supported``: held on the kinematic base path by a soft harness (a weld of time constant
+  :data:`SUPPORT_TIME_CONSTANT_S` to a mocap body moved along it), for upper-body motions
+  whose base moves, such as a bow; the feet still stand on the floor.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
 
-from robopfnn.errors import SimulationError
+from robopfnn.errors import ConfigError, SimulationError
 from sim.env import Env, EnvConfig
+from sim.replay.maps import SUPPORT_BODY, replay_model
 from sim.replay.metrics import frame_positions
 from sim.replay.pipeline import RetargetedClip
 from sim.replay.timing import resample
 from sim.robot import robot_info
 
 UPRIGHT_COS = 0.5
-"""Cosine of the largest tilt of the base still counted as upright (60 degrees)."""
+"""Cosine of the largest tilt of the base away from the kinematic replay's still counted as
+upright (60 degrees): a bow tilts the base on purpose, a fall tilts it away from that."""
+
+Base = Literal["free", "fixed", "supported"]
+BASES: tuple[str, ...] = ("free", "fixed", "supported")
+
+FIXED_TIME_CONSTANT_S = 0.02
+"""Weld of a ``fixed`` base: MuJoCo's default, stiff."""
+
+SUPPORT_TIME_CONSTANT_S = 0.1
+"""Weld of a ``supported`` base: a soft harness, critically damped."""
 
 
 def sampled_qpos(rc: RetargetedClip, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -36,35 +53,55 @@ def sampled_qpos(rc: RetargetedClip, rate_hz: float) -> tuple[np.ndarray, np.nda
     return t, qpos
 
 
-def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02) -> dict[str, Any]:
-    """Track the clip in physics; returns tracking errors, ``upright`` and contact counts."""
+def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Base = "free"
+                    ) -> dict[str, Any]:  # fmt: skip
+    """Track the clip in physics; returns tracking errors, ``upright``, contact counts and
+    the ``base`` it had (see the module docstring)."""
+    if base not in BASES:
+        raise ConfigError(f"base {base!r}, expected one of {', '.join(BASES)}")
+    floating = robot_info(rc.robot).floating
+    if not floating:
+        base = "free"  # a fixed-base robot has nothing to hold
+    held = base != "free"
     model = rc.model
+    if held:
+        if rc.rmap is None:
+            raise ConfigError("a held base needs the retargeted clip's map")
+        tau = FIXED_TIME_CONSTANT_S if base == "fixed" else SUPPORT_TIME_CONSTANT_S
+        model = replay_model(rc.robot, rc.rmap, support=(tau, 1.0))
     env = Env(model, EnvConfig(control_period_s=control_period_s))
     _, qpos = sampled_qpos(rc, 1.0 / control_period_s)
     q = qpos[:, env.qpos_adr]
     env.reset(q[0])
-    floating = robot_info(rc.robot).floating
     if floating:
         env.data.qpos[:7] = qpos[0, :7]
         mujoco.mj_forward(model, env.data)
+    mocap = int(model.body_mocapid[model.body(SUPPORT_BODY).id]) if held else -1
+    base_id = model.body(robot_info(rc.robot).base_body).id
     measured = np.empty_like(qpos)
-    upright = True
+    lowest_cos = ref_cos = 1.0  # of the base's tilt from the reference's, and of its own
+    ref_up = _up_axes(model, qpos, base_id) if floating else None
     self_steps = 0
     try:
         for i in range(len(q)):
+            if held:  # fixed: where it started; supported: along the kinematic path
+                ref = qpos[0 if base == "fixed" else i]
+                env.data.mocap_pos[mocap] = ref[:3]
+                env.data.mocap_quat[mocap] = ref[3:7]
             env.step(q[i])
             measured[i] = env.data.qpos
             if floating:
-                up = env.data.xmat[model.body(robot_info(rc.robot).base_body).id].reshape(3, 3)
-                upright &= bool(up[2, 2] >= UPRIGHT_COS)
+                up = env.data.xmat[base_id].reshape(3, 3)[:, 2]
+                lowest_cos = min(lowest_cos, float(up @ ref_up[i]))
+                ref_cos = min(ref_cos, float(up[2]))
             self_steps += env.contacts().self_ > 0
         unstable = None
     except SimulationError as exc:
         measured = measured[:i]
         unstable = str(exc)
-    ref = frame_positions(model, qpos[: len(measured)], rc)
+    ref_pos = frame_positions(model, qpos[: len(measured)], rc)
     got = frame_positions(model, measured, rc)
-    err = np.linalg.norm(got - ref, axis=-1)
+    err = np.linalg.norm(got - ref_pos, axis=-1)
     out: dict[str, Any] = {
         "dynamic_tracking_error_median_m": float(np.median(err)) if err.size else None,
         "dynamic_tracking_error_max_m": float(err.max()) if err.size else None,
@@ -72,10 +109,24 @@ def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02) -> dict[
                                                                  - q[: len(measured)]))),
         "dynamic_self_collision_steps": int(self_steps),
         "control_period_s": control_period_s,
-        "base": "free" if floating else "fixed",
+        "base": base if floating else "fixed",
     }  # fmt: skip
     if floating:
-        out["upright"] = bool(upright and unstable is None)
+        out["upright"] = bool(lowest_cos >= UPRIGHT_COS and unstable is None)
+        out["base_tilt_max_deg"] = float(np.degrees(np.arccos(np.clip(ref_cos, -1, 1))))
+        out["base_tilt_from_reference_max_deg"] = float(
+            np.degrees(np.arccos(np.clip(lowest_cos, -1, 1))))
     if unstable:
         out["unstable"] = unstable
+    return out
+
+
+def _up_axes(model: mujoco.MjModel, qpos: np.ndarray, body: int) -> np.ndarray:
+    """World up axis ``(T, 3)`` of ``body`` in each configuration."""
+    data = mujoco.MjData(model)
+    out = np.empty((len(qpos), 3))
+    for i, qp in enumerate(qpos):
+        data.qpos[:] = qp
+        mujoco.mj_kinematics(model, data)
+        out[i] = data.xmat[body].reshape(3, 3)[:, 2]
     return out
