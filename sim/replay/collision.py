@@ -117,11 +117,15 @@ class FloorLimit(mink.Limit):
         self._size = model.geom_size[self.geoms]
         self._rbound = model.geom_rbound[self.geoms]
 
-    def lowest_points(self, data: mujoco.MjData) -> np.ndarray:
-        """World positions ``(G, 3)`` [m] of each geom's lowest point."""
-        c = data.geom_xpos[self.geoms]
-        rot = data.geom_xmat[self.geoms].reshape(-1, 3, 3)
-        size, kind = self._size, self._kind
+    def lowest_points(self, data: mujoco.MjData, which: np.ndarray | None = None
+                      ) -> np.ndarray:  # fmt: skip
+        """World positions ``(G, 3)`` [m] of each geom's lowest point (``which``: indices
+        into the limit's geoms, default all)."""
+        sel = np.arange(len(self.geoms)) if which is None else which
+        geoms = self.geoms[sel]
+        c = data.geom_xpos[geoms]
+        rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
+        size, kind, rbound = self._size[sel], self._kind[sel], self._rbound[sel]
         axis = rot[:, :, 2]
         down = -np.sign(axis[:, 2:3])  # the end of the axis that points down
         p = c.copy()
@@ -140,18 +144,22 @@ class FloorLimit(mink.Limit):
             sign = -np.sign(rot[box, 2, :])  # (B, 3): each box axis towards the floor
             p[box] += np.einsum("bij,bj->bi", rot[box], sign * size[box])
         other = kind == 4
-        p[other, 2] -= self._rbound[other]
+        p[other, 2] -= rbound[other]
         return p
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
                                 ) -> mink.limits.Constraint:  # fmt: skip
         model, data = self.model, configuration.data
-        pts = self.lowest_points(data)
+        # a geom whose bounding sphere clears the detection height needs no exact point
+        low = np.flatnonzero(
+            data.geom_xpos[self.geoms, 2] - self._rbound < self.floor_z + self.detection_m)
+        if not low.size:
+            return mink.limits.Constraint()
+        pts = self.lowest_points(data, low)
         z = pts[:, 2] - self.floor_z
-        near = np.flatnonzero(z < self.detection_m)
         rows, bounds = [], []
-        for i in near:
-            body = int(model.geom_bodyid[self.geoms[i]])
+        for i in np.flatnonzero(z < self.detection_m):
+            body = int(model.geom_bodyid[self.geoms[low[i]]])
             if body in self.held_bodies:
                 continue
             mujoco.mj_jac(model, data, self._jacp, None, pts[i], body)
