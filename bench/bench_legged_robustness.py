@@ -1,14 +1,14 @@
 """Robustness of a legged robot's PFNN and expert, per condition, on the same held-out scenes.
 
-Conditions (issue targets): servo P gain x0.8 and x1.2 (the position actuators' gain and
-bias), floor friction 0.6 and 1.2 (sliding coefficient of the floor and of the robot's geoms, since
-MuJoCo uses the larger of a pair), action latency
-10 and 20 ms (the previous targets held for that long into each control period), trunk mass
-+20 % (inertia scaled with it). Each condition changes a freshly compiled scene before the
+Conditions (issue targets): servo P gain x0.8 and x1.2 (the position actuators' gain and bias),
+floor friction 0.6 and 1.2 (sliding coefficient of the floor and of the robot's geoms, since
+MuJoCo uses the larger of a pair), action latency 10 and 20 ms (the previous targets held for
+that long into each control period), trunk mass +20 % (inertia scaled with it), and gentle
+terrain (the scenes' height-field option: sums of sine waves of 0.8-2.5 m wavelength, 1 and 2 cm
+high; flat-floor training data). Each condition changes a freshly compiled scene before the
 episode; episodes run the task's own loop (observation, policy, judge) stepped here so that
-latency can fall inside a control period. Prints one JSON object: per condition and
-controller, success rate (reached without obstacle contact or fall), falls and mean time to
-goal.
+latency can fall inside a control period. Prints one JSON object: per condition and controller,
+success rate (reached without obstacle contact or fall), falls and mean time to goal.
 
     OMP_NUM_THREADS=1 python bench/bench_legged_robustness.py [--robot quadruped]
         [--episodes 20] [--model M] [--json out.json]
@@ -31,7 +31,9 @@ import mujoco
 import numpy as np
 
 from sim.env import Env, EnvConfig
-from sim.task import Stage, task_for
+from sim.legged.scenes import LeggedSceneConfig
+from sim.legged.task import LeggedWalkTask
+from sim.task import Stage
 
 Change = Callable[[mujoco.MjModel, Stage[Any]], None]
 
@@ -64,17 +66,19 @@ def _trunk_mass(f: float) -> Change:
     return apply
 
 
-CONDITIONS: dict[str, tuple[Change | None, float]] = {
-    "nominal": (None, 0.0),
-    "p_gain_x0.8": (_gain(0.8), 0.0),
-    "p_gain_x1.2": (_gain(1.2), 0.0),
-    "friction_0.6": (_friction(0.6), 0.0),
-    "friction_1.2": (_friction(1.2), 0.0),
-    "latency_10ms": (None, 0.010),
-    "latency_20ms": (None, 0.020),
-    "trunk_mass_+20%": (_trunk_mass(1.2), 0.0),
+CONDITIONS: dict[str, tuple[Change | None, float, float]] = {
+    "nominal": (None, 0.0, 0.0),
+    "p_gain_x0.8": (_gain(0.8), 0.0, 0.0),
+    "p_gain_x1.2": (_gain(1.2), 0.0, 0.0),
+    "friction_0.6": (_friction(0.6), 0.0, 0.0),
+    "friction_1.2": (_friction(1.2), 0.0, 0.0),
+    "latency_10ms": (None, 0.010, 0.0),
+    "latency_20ms": (None, 0.020, 0.0),
+    "trunk_mass_+20%": (_trunk_mass(1.2), 0.0, 0.0),
+    "terrain_1cm": (None, 0.0, 0.01),
+    "terrain_2cm": (None, 0.0, 0.02),
 }
-"""Condition -> (model change, action latency [s])."""
+"""Condition -> (model change, action latency [s], terrain amplitude [m])."""
 
 
 def episode(task: Any, seed: int, controller: str, model_path: Path | None, change: Change | None,
@@ -122,12 +126,12 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--only", nargs="+", choices=sorted(CONDITIONS), help="run these conditions")
     args = ap.parse_args()
-    task = task_for(args.robot)
     out: dict[str, Any] = {"robot": args.robot, "episodes": args.episodes, "seed": args.seed}
     t0 = time.time()
-    for name, (change, latency) in CONDITIONS.items():
+    for name, (change, latency, terrain) in CONDITIONS.items():
         if args.only and name not in args.only:
             continue
+        task = LeggedWalkTask(args.robot, LeggedSceneConfig(terrain_amplitude_m=terrain))
         row: dict[str, Any] = {}
         for controller in ("pfnn", "expert"):
             eps = [

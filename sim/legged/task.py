@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
@@ -463,7 +463,11 @@ class LeggedWalkTask(Task[LeggedObservation]):
         "stop_tolerance_m": 0.15,
     }
 
-    def __init__(self, robot: str = "quadruped") -> None:
+    def __init__(
+        self, robot: str = "quadruped", scene_config: LeggedSceneConfig | None = None
+    ) -> None:
+        """``scene_config``: how scenes are drawn (default: flat floor, the task's route
+        margin); a given one keeps its own terrain and counts, at the task's margin."""
         if robot not in WALKERS:
             raise ConfigError(f"no walker for robot {robot!r}; walkers: {', '.join(WALKERS)}")
         self.robot = robot
@@ -472,7 +476,9 @@ class LeggedWalkTask(Task[LeggedObservation]):
             nominal_speed=self.walker.max_speed, max_yaw_rate=self.walker.max_yaw_rate
         )
         # every scene has a route at the task's margin
-        self.scene_config = LeggedSceneConfig(route_margin_m=ROUTE_MARGIN_M)
+        self.scene_config = replace(
+            scene_config or LeggedSceneConfig(), route_margin_m=ROUTE_MARGIN_M
+        )
 
     def defaults(self) -> dict[str, float]:
         return {**self.episode_defaults, "control_period_s": self.walker.control_period_s}
