@@ -25,11 +25,12 @@ from sim.replay import collision
 from sim.replay.maps import load_map, replay_model, shipped_map_path
 from sim.replay.metrics import kinematic_metrics
 from sim.replay.pipeline import retarget_clip
-from sim.replay.playback import dynamic_metrics
+from sim.replay.playback import Base, dynamic_metrics
 
 MOCAP = Path(__file__).resolve().parents[2] / "shared" / "mocap"
 BANDAI = "bandai1/data/dataset-1_{}_normal_001.bvh"
-CASES = [  # robot, skeleton, clip, start, end, dynamic bases
+CASES: list[tuple[str, str, str, float, float | None, tuple[Base, ...]]] = [
+    # robot, skeleton, clip, start, end, dynamic bases
     ("arm", "bandai", BANDAI.format("bye"), 0.0, None, ()),
     ("arm", "bandai", BANDAI.format("byebye"), 0.0, None, ()),
     ("arm", "bandai", BANDAI.format("guide"), 0.0, None, ()),
@@ -72,12 +73,13 @@ def main() -> None:
         m = kinematic_metrics(rc)
         row = {"robot": robot, "clip": Path(rel).name, "seconds": round(clip.duration_s, 2),
                "x_realtime": round(clip.duration_s / min(took), 1),
-               "x_realtime_cold": round(clip.duration_s / took[0], 1), "mode": "kinematic"}  # fmt: skip
+               "x_realtime_cold": round(clip.duration_s / took[0], 1),
+               "mode": "kinematic"}  # fmt: skip
         row.update({k: _round(m[k]) for k in KEYS if k in m})
         print(json.dumps(row), flush=True)
         for base in bases:
             d = dynamic_metrics(rc, base=base)
-            dyn = {"robot": robot, "clip": Path(rel).name, "mode": "dynamic"}
+            dyn: dict[str, object] = {"robot": robot, "clip": Path(rel).name, "mode": "dynamic"}
             dyn.update({k: _round(d[k]) for k in DYNAMIC_KEYS if k in d})
             print(json.dumps(dyn), flush=True)
 

@@ -4,9 +4,10 @@
 [--base free|fixed|supported] [--start S --end E] [--speed F] [--video out.mp4]
 [--json out.json] [-o clip.npz] [--port P | --dry-run]``: labels the clip
 (:mod:`robopfnn.motion.labelling`), retargets it by IK (:mod:`sim.replay`) with the shipped
-map of its skeleton (``models_xml/<robot>/maps/``) or ``--map``, prints a one-line JSON summary and writes what was asked. With ``--port`` or
-``--dry-run`` the joint trajectory (home -> first pose at servo speed, then the clip) streams
-through the bridge's safe loop, exactly as ``robopfnn deploy --trajectory`` streams a file.
+map of its skeleton (``models_xml/<robot>/maps/``) or ``--map``, prints a one-line JSON
+summary and writes what was asked. With ``--port`` or ``--dry-run`` the joint trajectory
+(home -> first pose at servo speed, then the clip) streams through the bridge's safe loop,
+exactly as ``robopfnn deploy --trajectory`` streams a file.
 Exit code 0 when everything ran (and streamed), 1 when streaming stopped early.
 """
 
@@ -40,8 +41,9 @@ class ReplayOptions:
         "kinematic", "kinematic: the retargeted poses; dynamic: tracked in physics"
     )
     base: Literal["free", "fixed", "supported"] = param(
-        "free", "dynamic mode, legged robots: free (on its feet), fixed (welded where it "
-        "starts) or supported (a soft harness along the kinematic base path)"
+        "free",
+        "dynamic mode, legged robots: free (on its feet), fixed (welded where it "
+        "starts) or supported (a soft harness along the kinematic base path)",
     )
     start: float = param(0.0, "clip start [s]", ge=0, le=1e5)
     end: float | None = param(None, "clip end [s] (default: its end)", gt=0, le=1e5)

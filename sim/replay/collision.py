@@ -9,12 +9,12 @@ detection distance, linearised along the contact normal ``n``: one IK step of di
 so geoms approach ``d_min`` geometrically and never cross it to first order, and a pair
 nearer than ``d_min`` (the linearisation creeps under a steady pull, or the clip starts
 there) is pushed back out at the same rate: a pull that creeps by ``c`` per step settles
-``c / gain`` inside the margin instead of in contact. Two things differ from :class:`mink.CollisionAvoidanceLimit`
-(mink 1.3), whose pair handling and broadphase it reuses: mink divides the bound by the
-step's ``dt``, a velocity bound on what the QP treats as a displacement, which lets a step
-of ``dt`` < 1 s close ``1 / dt`` times the gap and pass through; and mink only stops a pair
-inside ``d_min`` from approaching, so what crept in stays and ends in contact. Only the rows of
-pairs within detection distance enter the QP.
+``c / gain`` inside the margin instead of in contact. Two things differ from
+:class:`mink.CollisionAvoidanceLimit` (mink 1.3), whose pair handling and broadphase it
+reuses: mink divides the bound by the step's ``dt``, a velocity bound on what the QP treats
+as a displacement, which lets a step of ``dt`` < 1 s close ``1 / dt`` times the gap and pass
+through; and mink only stops a pair inside ``d_min`` from approaching, so what crept in stays
+and ends in contact. Only the rows of pairs within detection distance enter the QP.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobia
 
 from sim.env import GeomClasses
 from sim.robot import home_key_id
-
 
 RELAXED_SLACK_M = 1e-4
 """Approach [m] a :attr:`CollisionLimit.relaxed` limit allows each pair in one step."""
@@ -58,7 +57,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         if self.broadphase and self.max_num_contacts >= self.broadphase_min_pairs:
             indices = self._broadphase_survivors(data)
         else:
-            indices = range(self.max_num_contacts)
+            indices = np.arange(self.max_num_contacts)
         rows: list[np.ndarray] = []
         bounds: list[float] = []
         held = self.held_bodies
@@ -152,7 +151,8 @@ class FloorLimit(mink.Limit):
         model, data = self.model, configuration.data
         # a geom whose bounding sphere clears the detection height needs no exact point
         low = np.flatnonzero(
-            data.geom_xpos[self.geoms, 2] - self._rbound < self.floor_z + self.detection_m)
+            data.geom_xpos[self.geoms, 2] - self._rbound < self.floor_z + self.detection_m
+        )
         if not low.size:
             return mink.limits.Constraint()
         pts = self.lowest_points(data, low)

@@ -275,8 +275,10 @@ def _pair(v: Any, source: str, what: str) -> tuple[float, float]:
 
 
 def _vector3(v: Any, source: str, what: str) -> tuple[float, float, float]:
-    ok = isinstance(v, list) and len(v) == 3 and all(
-        isinstance(x, int | float) and not isinstance(x, bool) and abs(x) < 1e3 for x in v
+    ok = (
+        isinstance(v, list)
+        and len(v) == 3
+        and all(isinstance(x, int | float) and not isinstance(x, bool) and abs(x) < 1e3 for x in v)
     )
     if not ok:
         raise MapError(f"{source}: {what} must be [x, y, z] in metres, got {v!r}")

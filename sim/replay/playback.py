@@ -80,7 +80,7 @@ def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Ba
     base_id = model.body(robot_info(rc.robot).base_body).id
     measured = np.empty_like(qpos)
     lowest_cos = ref_cos = 1.0  # of the base's tilt from the reference's, and of its own
-    ref_up = _up_axes(model, qpos, base_id) if floating else None
+    ref_up = _up_axes(model, qpos, base_id) if floating else np.zeros((len(qpos), 3))
     self_steps = 0
     try:
         for i in range(len(q)):
@@ -115,7 +115,8 @@ def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Ba
         out["upright"] = bool(lowest_cos >= UPRIGHT_COS and unstable is None)
         out["base_tilt_max_deg"] = float(np.degrees(np.arccos(np.clip(ref_cos, -1, 1))))
         out["base_tilt_from_reference_max_deg"] = float(
-            np.degrees(np.arccos(np.clip(lowest_cos, -1, 1))))
+            np.degrees(np.arccos(np.clip(lowest_cos, -1, 1)))
+        )
     if unstable:
         out["unstable"] = unstable
     return out

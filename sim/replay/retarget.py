@@ -191,15 +191,21 @@ class Retargeter:
         if z is not None:
             return FloorLimit(self.model, sorted({a for a, _ in pairs}), z, -_FLOOR_GIVE_M,
                               self.cfg.collision_detection_m)  # fmt: skip
-        return CollisionLimit(self.model, geom_pairs=[([a], [b]) for a, b in pairs],
-                              minimum_distance_from_collisions=-_FLOOR_GIVE_M,
-                              collision_detection_distance=self.cfg.collision_detection_m)
+        return CollisionLimit(
+            self.model,
+            geom_pairs=[([a], [b]) for a, b in pairs],
+            minimum_distance_from_collisions=-_FLOOR_GIVE_M,
+            collision_detection_distance=self.cfg.collision_detection_m,
+        )
 
     def _stage_tasks(self, stage: int, pinned: set[int]) -> list[mink.Task]:
         """Soft tasks of a stage; pinned targets are constraints instead and left out."""
         tasks: list[mink.Task] = [self.posture]
-        specs = [(t, task) for k, (t, task) in enumerate(zip(self.rmap.targets, self.tasks,
-                                                              strict=True)) if k not in pinned]
+        specs = [
+            (t, task)
+            for k, (t, task) in enumerate(zip(self.rmap.targets, self.tasks, strict=True))
+            if k not in pinned
+        ]
         if self.floating:
             specs.append((self.rmap.root, self.root_task))
         for spec, task in specs:
@@ -300,6 +306,7 @@ class Retargeter:
         self._stats.steps += 1
         cons = self._constraints(pinned)
         box = self.box.bounds(self.conf.q, dt, speed)
+        v: np.ndarray | None
         try:
             v = solve_step(self.conf, tasks, dt, box, self.limits, cons, self.cfg.damping)
         except mink.NoSolutionFound:

@@ -111,10 +111,11 @@ def solve_step(
         mink.NoSolutionFound: the QP is infeasible.
     """
     H, c = objective(configuration, tasks, damping)
-    G_list, h_list = [], []
+    G_list: list[np.ndarray] = []
+    h_list: list[np.ndarray] = []
     for limit in limits:
         ineq = limit.compute_qp_inequalities(configuration, dt)
-        if not ineq.inactive:
+        if ineq.G is not None and ineq.h is not None:
             G_list.append(ineq.G)
             h_list.append(ineq.h)
     G = np.vstack(G_list) if G_list else None

@@ -15,6 +15,7 @@ from sim.replay.maps import (
     check_skeleton,
     load_map,
     parse_map,
+    replay_model,
     shipped_map_path,
 )
 from sim.robot import load_model
@@ -99,6 +100,26 @@ def test_missing_contact_is_named() -> None:
         (_with(workspace={"center": [0, 0], "radius": 1}), "workspace center must be"),
         (_with(workspace={"center": [0, 0, 0]}), "workspace must be"),
         (_with(workspace={"center": [0, 0, 0], "radius": 0}), "workspace radius must be"),
+        (
+            _with(target=[{"mocap": "Hand", "frame": "ee", "lock": "grip"}]),
+            "target 1 lock 'grip', expected one of position, pose",
+        ),
+        (_with(site={"name": "s", "body": "b"}), r"'site' must be a list of tables"),
+        (_with(site=["s"]), "site 1 must be a table"),
+        (_with(site=[{"body": "forearm"}]), "site 1 has no 'name'"),
+        (_with(site=[{"name": "tip"}]), "site 1 has no 'body'"),
+        (
+            _with(site=[{"name": "tip", "body": "forearm", "size": 1}]),
+            r"site 1 has unknown key\(s\) size",
+        ),
+        (
+            _with(site=[{"name": "tip", "body": "forearm", "pos": [0, 0]}]),
+            r"site 1 pos must be \[x, y, z\] in metres",
+        ),
+        (
+            _with(site=[{"name": "tip", "body": "forearm"}, {"name": "tip", "body": "wrist"}]),
+            r"site\(s\) tip added twice",
+        ),
     ],
 )
 def test_malformed_maps_are_refused(doc: dict[str, Any], message: str) -> None:
@@ -138,10 +159,29 @@ def test_robot_checks() -> None:
         check_robot(parse_map(doc, "m.toml"), model, "arm")
 
 
+def test_map_sites_that_do_not_fit_the_robot_are_named() -> None:
+    doc = _with(site=[{"name": "tip", "body": "nowhere"}, {"name": "ee", "body": "forearm"}])
+    with pytest.raises(MapError, match=r"cannot add site\(s\) to 'arm': tip \(no body "
+                                       r"'nowhere'\), ee \(the robot has one\)"):  # fmt: skip
+        replay_model("arm", parse_map(doc, "m.toml"))
+    doc = _with(
+        site=[{"name": "tip", "body": "forearm", "pos": [0, 0, -0.1]}],
+        target=[{"mocap": "Hand", "frame": "tip", "frame_type": "site"}],
+    )
+    m = parse_map(doc, "m.toml")
+    with pytest.raises(MapError, match=r"lacks: site tip"):  # the bare model has no such site
+        check_robot(m, load_model("arm"), "arm")
+    check_robot(m, replay_model("arm", m), "arm")
+
+
 def test_shipped_maps_load_and_fit_their_robots() -> None:
-    for robot, skeleton in (("arm", "bandai"), ("quadruped", "dog")):
+    for robot, skeleton in (("arm", "bandai"), ("biped", "bandai"), ("quadruped", "dog")):
         m = load_map(shipped_map_path(robot, skeleton))
-        check_robot(m, load_model(robot), robot)
+        check_robot(m, replay_model(robot, m), robot)
+    biped = load_map(shipped_map_path("biped", "bandai"))
+    assert {t.frame for t in biped.targets if t.lock == "pose"} == {"left_foot", "right_foot"}
+    with pytest.raises(MapError, match=r"needs mocap joint\(s\) Hips, Chest"):
+        check_skeleton(biped, ["Head", "Neck"], ["Foot_L", "Foot_R"], "c.bvh")
     with pytest.raises(MapError, match="no shipped map of skeleton 'cat' for robot 'arm'"):
         shipped_map_path("arm", "cat")
     with pytest.raises(MapError, match="unknown robot 'crane'"):
