@@ -57,7 +57,8 @@ def write_video(
         msg = f"cannot open an offscreen renderer ({exc}); set MUJOCO_GL=egl"
         raise SimulationError(msg) from exc
     cam = mujoco.MjvCamera()
-    cam.distance, cam.azimuth, cam.elevation = (1.6 if floating else 1.1), 200.0, -15.0
+    # legged: three-quarter view from the front right, so a bow or a step shows in profile
+    cam.distance, cam.azimuth, cam.elevation = (1.6, 235.0, -12.0) if floating else (1.1, 200.0, -15.0)
     opt = mujoco.MjvOption()
     data = mujoco.MjData(model)
     frames = []
