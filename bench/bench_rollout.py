@@ -9,6 +9,11 @@ apart). The judge's contact count is timed with the physics. Reports simulated s
 wall second of the loop and including scene setup (compiling the scene, the route or guide).
 
     OMP_NUM_THREADS=1 python bench/bench_rollout.py [--robot arm] [--model M] [--episodes 20]
+        [--clock wall|cpu]
+
+``--clock cpu`` times the loop by this thread's CPU time (``time.thread_time``) instead of the
+wall clock: on a machine shared with other jobs it is what the loop costs one core, without the
+time other processes hold the core (the wall figures are then pessimistic).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import json
 import os
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +35,7 @@ from sim.env import Env, EnvConfig
 from sim.task import task_for
 
 
-def _time_guide(policy: Any, acc: list[float]) -> None:
+def _time_guide(policy: Any, acc: list[float], clock: Callable[[], float]) -> None:
     """Wrap the arm controller's future-trajectory function to time it."""
     builder = getattr(getattr(policy, "controller", None), "builder", None)
     if builder is None:
@@ -37,28 +43,31 @@ def _time_guide(policy: Any, acc: list[float]) -> None:
     inner = builder.future_fn
 
     def timed(*args: Any) -> np.ndarray:
-        a = time.perf_counter()
+        a = clock()
         out = inner(*args)
-        acc[0] += time.perf_counter() - a
+        acc[0] += clock() - a
         return np.asarray(out)
 
     builder.future_fn = timed
 
 
-def run(robot: str, model_path: Path | None, episodes: int, seed: int, mode: str) -> dict[str, Any]:
+def run(
+    robot: str, model_path: Path | None, episodes: int, seed: int, mode: str, clock: str = "wall"
+) -> dict[str, Any]:
+    now = time.thread_time if clock == "cpu" else time.perf_counter
     task = task_for(robot)
     cfg = task.rollout_config()
     t_phys = t_feat = t_pfnn = 0.0
     t_guide = [0.0]
     steps = 0
     sim_time = 0.0
-    wall0 = time.perf_counter()
+    wall0 = now()
     for s in range(seed, seed + episodes):
         scene = task.scene(s)
         stage = task.stage(scene)
         env = Env(stage.model, EnvConfig(control_period_s=cfg.control_period_s))
         policy: Any = stage.pfnn(model_path, mode)  # type: ignore[arg-type]
-        _time_guide(policy, t_guide)
+        _time_guide(policy, t_guide, now)
         full = stage.needs_full(policy)
         env.reset(np.asarray(scene.q_start))
         stage.begin(cfg.settings())
@@ -66,15 +75,15 @@ def run(robot: str, model_path: Path | None, episodes: int, seed: int, mode: str
         policy.reset(obs)
         n = round(stage.time_limit_s(cfg.settings()) / cfg.control_period_s)
         for _ in range(n):
-            a = time.perf_counter()
+            a = now()
             q_t = policy.act(obs)
-            b = time.perf_counter()
+            b = now()
             env.step(q_t)
-            c = time.perf_counter()
+            c = now()
             obs = stage.observe(env.data, full=full)
-            d = time.perf_counter()
+            d = now()
             v = stage.judge(env.data, obs)
-            e = time.perf_counter()
+            e = now()
             t_pfnn += b - a
             t_phys += (c - b) + (e - d)
             t_feat += d - c
@@ -82,11 +91,12 @@ def run(robot: str, model_path: Path | None, episodes: int, seed: int, mode: str
             if v.error_m < cfg.stop_tolerance_m or v.fell:
                 break
         sim_time += env.data.time
-    wall = time.perf_counter() - wall0
+    wall = now() - wall0
     loop = t_phys + t_feat + t_pfnn
     return {
         "robot": robot,
         "episodes": episodes,
+        "clock": clock,
         "control_period_s": cfg.control_period_s,
         "control_steps": steps,
         "sim_time_s": round(sim_time, 2),
@@ -109,10 +119,14 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1_000_000)
     ap.add_argument("--mode", default="cubic")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="time the loop by the wall clock or by this thread's CPU time")
     args = ap.parse_args()
     import mujoco
 
-    res: dict[str, object] = dict(run(args.robot, args.model, args.episodes, args.seed, args.mode))
+    res: dict[str, object] = dict(
+        run(args.robot, args.model, args.episodes, args.seed, args.mode, args.clock)
+    )
     res.update(
         mode=args.mode,
         python=platform.python_version(),
