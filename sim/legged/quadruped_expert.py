@@ -137,6 +137,13 @@ class QuadrupedExpertConfig:
         tilt_gain: Gain of the roll/pitch compensation [-].
         max_tilt: Tilt beyond which compensation saturates [rad].
         vel_tau_s: Low-pass time constant of the measured velocity [s].
+        vel_filter: How the measured velocity is smoothed for the speed feedback:
+            ``"lowpass"`` (time constant ``vel_tau_s``) or ``"cycle"`` (mean over the last
+            gait cycle, which holds no trace of the gait's own surge and sway); None: the
+            cycle mean for the walk, the low-pass for the trot. The walk's trunk sways over
+            each support triangle and surges once per foot; low-passed, that motion reached
+            the feedback, which drove the stance feet against it, and from half the start
+            phases a turning walk at 0.1 m/s fell within 10 s.
         vel_kp: Proportional feedback on the forward/lateral speed error [-].
         vel_ki: Integral feedback on the speed error [1/s].
         vel_i_max: Bound of the integral speed correction [m/s].
@@ -164,6 +171,7 @@ class QuadrupedExpertConfig:
     tilt_gain: float = 0.8
     max_tilt: float = 0.4
     vel_tau_s: float = 0.3
+    vel_filter: str | None = None
     vel_kp: float = 0.3
     vel_ki: float = 1.0
     vel_i_max: float = 0.15
@@ -178,6 +186,13 @@ class QuadrupedExpertConfig:
         if self.gait == "walk":
             return walk(self.swing_s, self.overlap_s)
         raise ConfigError(f"unknown gait {self.gait!r}; expected 'trot' or 'walk'")
+
+    def velocity_filter(self) -> str:
+        """The speed feedback's smoothing in use, ``"lowpass"`` or ``"cycle"``."""
+        f = self.vel_filter or ("cycle" if self.gait == "walk" else "lowpass")
+        if f not in ("lowpass", "cycle"):
+            raise ConfigError(f"unknown vel_filter {f!r}; expected 'lowpass' or 'cycle'")
+        return f
 
 
 class QuadrupedExpert(ClockedExpert):
@@ -198,6 +213,8 @@ class QuadrupedExpert(ClockedExpert):
     ) -> None:
         self.cfg = cfg or QuadrupedExpertConfig()
         self._start(model, self.cfg.gait_spec(), control_period_s)
+        self._cycle_mean = self.cfg.velocity_filter() == "cycle"
+        self._v_buf = np.zeros((max(1, round(self.clock.spec.period_s / self.dt)), 2))
         self.kin = QuadrupedKinematics(model)
         self.neutral: np.ndarray = self._neutral_feet(model)  # (4, 3) trunk frame
         # Shift of the trunk that centres the CoM over the three feet left when leg i swings.
@@ -227,6 +244,7 @@ class QuadrupedExpert(ClockedExpert):
     def _reset_feedback(self) -> None:
         self._heading: float | None = None  # commanded heading [rad], set at the first step
         self._v_meas = np.zeros(2)  # filtered (forward, lateral) speed in the heading frame
+        self._v_count = 0  # velocities pushed into the cycle buffer
         self._v_int = np.zeros(2)
         self._yaw_int = 0.0
         self._eff = np.zeros(3)  # (vx, vy, yaw rate) the feet were driven with
@@ -267,8 +285,7 @@ class QuadrupedExpert(ClockedExpert):
             self._heading = yaw
         self._heading = _wrap(self._heading + wz_cmd * dt)
         v_h = _rot_z(-yaw) @ np.asarray(state.lin_vel, dtype=float)
-        a = dt / (c.vel_tau_s + dt)
-        self._v_meas += a * (v_h[:2] - self._v_meas)
+        self._filter_velocity(v_h[:2])
         err = np.array([vx_cmd, 0.0]) - self._v_meas
         self._v_int = np.clip(self._v_int + c.vel_ki * err * dt, -c.vel_i_max, c.vel_i_max)
         v_eff = np.array([vx_cmd, 0.0]) + c.vel_kp * err + self._v_int
@@ -287,6 +304,17 @@ class QuadrupedExpert(ClockedExpert):
         tilt = np.clip(np.array([roll, pitch]), -c.max_tilt, c.max_tilt) * c.tilt_gain
         feet = (_rot_rp(float(tilt[0]), float(tilt[1])) @ feet.T).T
         return np.clip(self._ik(feet), self.lo, self.hi)
+
+    def _filter_velocity(self, v: np.ndarray) -> None:
+        """Update the measured (forward, lateral) speed from this step's ``v`` [m/s]."""
+        if self._cycle_mean:
+            n = len(self._v_buf)
+            self._v_buf[self._v_count % n] = v
+            self._v_count += 1
+            self._v_meas = self._v_buf[: min(self._v_count, n)].mean(axis=0)
+        else:
+            a = self.dt / (self.cfg.vel_tau_s + self.dt)
+            self._v_meas += a * (v - self._v_meas)
 
     def _sway(self) -> np.ndarray:
         """Trunk shift ``(3,)`` [m] now: a partition of unity of raised cosines, one per leg
@@ -327,15 +355,26 @@ class QuadrupedExpert(ClockedExpert):
             try:
                 q[3 * i : 3 * i + 3] = leg_ik(leg, feet[i])
             except UnreachableError:
-                # Pull an out-of-reach foot towards the hip until the leg reaches it.
-                p = feet[i].copy()
-                for _ in range(20):
-                    p = leg.hip + 0.97 * (p - leg.hip)
-                    try:
-                        q[3 * i : 3 * i + 3] = leg_ik(leg, p)
-                        break
-                    except UnreachableError:
-                        continue
-                else:
-                    q[3 * i : 3 * i + 3] = leg_ik(leg, self.neutral[i])
+                q[3 * i : 3 * i + 3] = self._reach(i, feet[i])
         return q
+
+    def _reach(self, i: int, foot: np.ndarray) -> np.ndarray:
+        """Joint angles for the reachable point nearest ``foot`` on the segment from its
+        neutral position at the same height: an out-of-reach foot slides back towards neutral
+        on the ground (pulling it towards the hip instead lifts a stance foot off the floor,
+        and in a turning walk, where three feet carry the robot, that tips it over)."""
+        leg = self.kin.legs[i]
+        home = np.array([self.neutral[i, 0], self.neutral[i, 1], foot[2]])
+        lo, hi = 0.0, 1.0  # fraction of the way from home to foot
+        try:
+            best = leg_ik(leg, home)
+        except UnreachableError:
+            return leg_ik(leg, self.neutral[i])
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            try:
+                best = leg_ik(leg, home + mid * (foot - home))
+                lo = mid
+            except UnreachableError:
+                hi = mid
+        return best
