@@ -9,7 +9,7 @@ builds every parser cheaply; each job's module re-exports its config.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 from robopfnn.errors import ConfigError
@@ -40,6 +40,12 @@ class EpisodeSettings:
     max_time_s: float
     tolerance_m: float
     stop_tolerance_m: float
+
+
+def _n_styles(robot: str) -> int:
+    from sim.legged.styles import robot_styles
+
+    return len(robot_styles(robot))
 
 
 def _task(robot: str) -> Any:
@@ -174,6 +180,9 @@ class DatagenConfig:
             end of ``handover_steps``) where the robot comes closer than this to an obstacle:
             the aggregated data then concentrates on the states where the PFNN is about to
             touch, which is where it fails (0 = random step only).
+        styles: Legged styles drawn per episode (:mod:`sim.legged.styles`): ``"all"`` or a
+            comma list of names, each episode's drawn from its seed; the input then holds the
+            style one-hot. Empty: no style input, the walker's own gait and limits.
         aggregation: How ``handover_model`` is used (:mod:`sim.aggregation`): ``"handover"``
             (the PFNN, then the expert's recovery, which is recorded), ``"relabel"`` (DAgger
             proper: the PFNN drives the whole episode and every state it visits is labelled
@@ -213,6 +222,17 @@ class DatagenConfig:
     )
     expert: Any = None
     mirror: bool = param(False, "also write each demonstration's left-right mirror image (legged)")
+    styles: str = param(
+        "",
+        "legged: styles drawn per episode, 'all' or a comma list (e.g. trot-normal,walk-slow); "
+        "the input gets the style one-hot (default: none, no style input)",
+    )
+
+    def style_names(self) -> tuple[str, ...]:
+        """The styles episodes draw from (empty: unstyled)."""
+        from sim.legged.styles import parse_style_set
+
+        return parse_style_set(self.robot, self.styles) if self.styles else ()
 
     def __post_init__(self) -> None:
         task = _task(self.robot)
@@ -225,6 +245,11 @@ class DatagenConfig:
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
         check_fields(self, "datagen config")
+        if self.styles:
+            self.style_names()  # unknown names stop here
+            n = _n_styles(self.robot)
+            if getattr(self.features, "n_styles", n) != n:
+                object.__setattr__(self, "features", replace(self.features, n_styles=n))
         cores = os.cpu_count() or 1
         if self.backend == "process" and self.workers > 4 * cores:
             raise ConfigError(
@@ -276,10 +301,17 @@ class EvalConfig:
         None, "goal tolerance [m] (default: the task's)", gt=0, le=1, flag="--tolerance"
     )
     mode: Mode = param("cubic", "PFNN runtime mode", flag="--runtime")
+    style: str | None = param(
+        None, "legged style of the scenes' walk, e.g. trot-slow (default: the robot's first)"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self, "evaluation config")
         _task(self.robot)
+        if self.style is not None:
+            from sim.legged.styles import style_by_name
+
+            style_by_name(self.robot, self.style)
 
     def rollout(self) -> RolloutConfig:
         """The episode settings: the task's, with this config's time limit and tolerance."""

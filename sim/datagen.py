@@ -35,6 +35,8 @@ from robopfnn.errors import ConfigError, RobopfnnError
 from sim.aggregation import strategy
 from sim.aggregation.base import EpisodeOutcome
 from sim.config import EVAL_SEED_BASE, DatagenConfig
+from sim.legged.styles import draw_style
+from sim.legged.task import stage_in_style
 from sim.task import task_for
 
 log = logging.getLogger(__name__)
@@ -56,7 +58,9 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     strat = strategy(None if cfg.handover_model is None else cfg.aggregation)
     try:
         scene = task.scene(seed, start_noise_rad=cfg.start_noise_rad)
-        stage = task.stage(scene)
+        styles = cfg.style_names()
+        style = draw_style(styles, seed) if styles else None
+        stage = stage_in_style(task, scene, style, styled=bool(styles))
         rcfg = RolloutConfig(
             control_period_s=cfg.control_period_s,
             tolerance_m=cfg.tolerance_m,
@@ -80,7 +84,10 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         )
     except RobopfnnError as exc:
         return EpisodeOutcome(seed, False, f"error: {exc}", {})
-    return strat.outcome(seed, cfg, stage, res, policy)
+    outcome = strat.outcome(seed, cfg, stage, res, policy)
+    if style is not None:
+        outcome.summary["style"] = style
+    return outcome
 
 
 def check_handover_model(cfg: DatagenConfig) -> None:
@@ -93,7 +100,10 @@ def check_handover_model(cfg: DatagenConfig) -> None:
     if cfg.handover_model is None:
         return
     task = task_for(cfg.robot)
-    task.stage(task.scene(cfg.seed)).pfnn(Path(cfg.handover_model))
+    styles = cfg.style_names()
+    scene = task.scene(cfg.seed)
+    stage = stage_in_style(task, scene, styles[0] if styles else None, styled=bool(styles))
+    stage.pfnn(Path(cfg.handover_model))
 
 
 def _safe_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from robopfnn.errors import RobopfnnError
 from sim.config import EvalConfig
+from sim.legged.task import stage_in_style
 from sim.rollout import run_episode
 from sim.task import task_for
 
@@ -35,10 +36,15 @@ log = logging.getLogger(__name__)
 __all__ = ["EvalConfig", "evaluate", "failure_kinds", "fallback_breakdown", "markdown"]
 
 
-def replay_command(robot: str, seed: int, model: Path | None, max_time_s: float | None) -> str:
+def replay_command(
+    robot: str, seed: int, model: Path | None, max_time_s: float | None, style: str | None = None
+) -> str:
     """The ``robopfnn rollout`` command that replays the PFNN's episode on scene ``seed``
-    (``max_time_s``: the evaluation's own time limit, None for the task's)."""
+    (``max_time_s``: the evaluation's own time limit, None for the task's; ``style``: the
+    legged style, None for the default)."""
     cmd = f"robopfnn rollout --robot {robot} --seed {seed}"
+    if style is not None:
+        cmd += f" --style {style}"
     if max_time_s is not None:
         cmd += f" --max-time {max_time_s:g}"
     return cmd + (f" --model {model}" if model is not None else "")
@@ -135,14 +141,16 @@ def evaluate(
     """Run both controllers on the same scenes; write and return the report."""
     rcfg = cfg.rollout()
     task = task_for(cfg.robot)
-    task.stage(task.scene(cfg.seed)).pfnn(model_path, cfg.mode)  # a bad file stops here
+    # a legged style (evaluate --style) sets the expert's gait and the route's limits
+    stage0 = stage_in_style(task, task.scene(cfg.seed), cfg.style)
+    stage0.pfnn(model_path, cfg.mode)  # a bad file stops here
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pf: list[dict[str, Any]] = []
     ex: list[dict[str, Any]] = []
     for seed in tqdm(range(cfg.seed, cfg.seed + cfg.episodes), desc="evaluate", unit="scene"):
         scene = task.scene(seed)
-        stage = task.stage(scene)
+        stage = stage_in_style(task, scene, cfg.style)
         for name, rows in (("expert", ex), ("pfnn", pf)):
             try:
                 pol: Any = (
@@ -173,7 +181,7 @@ def evaluate(
     report["by_expert_fallback"] = fallback_breakdown(pf, ex)
     report["pfnn_failed_seeds"] = [e["seed"] for e in pf if not e["success"]]
     report["replay"] = {
-        str(s): replay_command(cfg.robot, s, model_path, cfg.max_time_s)
+        str(s): replay_command(cfg.robot, s, model_path, cfg.max_time_s, cfg.style)
         for s in report["pfnn_failed_seeds"]
     }
     report["pfnn_failures"] = failure_kinds(pf)

@@ -88,6 +88,11 @@ def _register_rollout(sub: Any) -> None:
     r.add_argument("--model", type=in_file(), help="PFNN model file (default: the shipped model)")
     r.add_argument("--expert", action="store_true", help="drive with the expert instead")
     r.add_argument(
+        "--style",
+        help="legged style, a gait at a speed class (quadruped: trot-normal, trot-slow, "
+        "walk-slow) [the robot's first; a model without a style input walks only that one]",
+    )
+    r.add_argument(
         "--mode",
         choices=("dynamic", "kinematic"),
         default="dynamic",
@@ -203,10 +208,16 @@ def _rollout(args: argparse.Namespace) -> int:
     if args.model is not None and not args.expert:
         _check_model_file(args.model, args.robot)  # before any scene is built
     task = task_for(args.robot)
+    if args.style is not None:
+        from sim.legged.styles import style_by_name
+
+        style_by_name(args.robot, args.style)  # an unknown name stops before any scene
     given = {f: getattr(args, f) for f in ("max_time_s", "tolerance_m") if hasattr(args, f)}
     cfg = task.rollout_config(**given)
     scene = _rollout_scene(args, task)
-    stage = task.stage(scene)
+    from sim.legged.task import stage_in_style
+
+    stage = stage_in_style(task, scene, args.style)
     policy: Any = (
         stage.expert(cfg.settings()) if args.expert else stage.pfnn(args.model, args.runtime)
     )
@@ -230,6 +241,8 @@ def _rollout(args: argparse.Namespace) -> int:
         mode=args.mode,
         model=None if args.expert else str(args.model or "default"),
     )
+    if args.style is not None:
+        summary["style"] = args.style
     if rec is not None:
         rec.save(args.video)
         rec.close()

@@ -8,7 +8,8 @@ sign, one about the y axis (hip, knee) keeps it (a reflection ``M`` turns a rota
 ``x`` and ``z`` (roll and yaw rates); heights swap their right and left rays, the obstacle fan
 maps the ray at angle ``a`` to the one at ``-a``. The gait phase moves by the offset that
 gives each mirrored leg its partner's schedule: ``pi`` for the trot and the lateral-sequence
-walk; a schedule without such an offset is refused.
+walk; a schedule without such an offset is refused. Styled rows keep their style one-hot, and
+each row's phase moves by the offset of its own style's gait.
 
 The joint map is derived from the model: joints named ``<leg>_<part>`` with legs ``fl fr hl
 hr`` (or ``left_``/``right_``), paired by swapping the side letter, their sign from each
@@ -27,6 +28,7 @@ from robopfnn.errors import ConfigError
 from robopfnn.layout import Layout
 from sim.legged.features import LeggedFeatureConfig
 from sim.legged.gait import GaitSpec
+from sim.legged.styles import style_of_rows
 
 _SWAP = (("fl", "fr"), ("hl", "hr"), ("left", "right"))
 
@@ -99,6 +101,8 @@ class Mirror:
         cfg: Feature settings of the input.
         gait: The demonstrations' gait (for the phase shift).
         input_layout, output_layout: The layouts the rows follow.
+        style_gaits: With styled rows (a ``traj_style`` input), the gait of each style in
+            one-hot order: each row's phase shift is that of its style's gait.
     """
 
     def __init__(
@@ -109,12 +113,21 @@ class Mirror:
         gait: GaitSpec,
         input_layout: Layout,
         output_layout: Layout,
+        style_gaits: list[GaitSpec] | None = None,
     ) -> None:
         self.perm, self.sign = joint_mirror(model)
         self.feet = np.array([feet.index(_partner(f)) for f in feet])
         self.fan = fan_mirror(cfg)
         self.shift = phase_shift(gait, self.feet)
         self.sin, self.sout = input_layout.slices(), output_layout.slices()
+        self.cfg = cfg
+        self.style_shifts: np.ndarray | None = None
+        if style_gaits is not None:
+            if "traj_style" not in self.sin or len(style_gaits) != cfg.n_styles:
+                raise ConfigError(
+                    f"{len(style_gaits)} style gaits for a style input of {cfg.n_styles}"
+                )
+            self.style_shifts = np.array([phase_shift(g, self.feet) for g in style_gaits])
 
     def _joints(self, a: np.ndarray) -> np.ndarray:
         return a[:, self.perm] * self.sign
@@ -147,12 +160,20 @@ class Mirror:
         M[:, self.sout["root_vel"]] *= np.array([1.0, -1.0, -1.0])
         return M
 
-    def phases(self, P: np.ndarray) -> np.ndarray:
-        """Mirrored phases ``(T,)`` [rad]."""
-        return np.asarray((P + self.shift) % TWO_PI, dtype=P.dtype)
+    def phases(self, P: np.ndarray, X: np.ndarray | None = None) -> np.ndarray:
+        """Mirrored phases ``(T,)`` [rad]; styled rows need their inputs ``X``."""
+        shift: float | np.ndarray = self.shift
+        if self.style_shifts is not None:
+            if X is None:
+                raise ConfigError("mirroring styled phases needs the rows' inputs")
+            now = self.cfg.n_past  # the current sample's style
+            shift = self.style_shifts[
+                style_of_rows(X[:, self.sin["traj_style"]], self.cfg.n_styles, now)
+            ]
+        return np.asarray((P + shift) % TWO_PI, dtype=P.dtype)
 
     def rows(
         self, X: np.ndarray, Y: np.ndarray, P: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The mirror images of rows ``(X, Y, P)``."""
-        return self.inputs(X), self.outputs(Y), self.phases(P)
+        return self.inputs(X), self.outputs(Y), self.phases(P, X)

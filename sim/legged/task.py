@@ -58,6 +58,7 @@ from sim.legged.scenes import (
     legged_scene_from_seed,
     robot_footprint,
 )
+from sim.legged.styles import Style, robot_styles, style_by_name, style_one_hot
 from sim.robot import load_model, robot_info
 from sim.task import Stage, Task, Verdict, register
 
@@ -241,21 +242,34 @@ class LeggedPFNNPolicy:
 
 
 class LeggedStage(Stage[LeggedObservation]):
-    """The legged walk on one compiled scene."""
+    """The legged walk on one compiled scene, in one style (:mod:`sim.legged.styles`): the
+    style sets the expert's gait, the route's limits and the future trajectory's speed, and a
+    styled input (``styled``) holds its one-hot; without a style, the walker's own limits."""
 
-    def __init__(self, task: LeggedWalkTask, scene: LeggedScene, model: mujoco.MjModel) -> None:
+    def __init__(
+        self,
+        task: LeggedWalkTask,
+        scene: LeggedScene,
+        model: mujoco.MjModel,
+        style: Style | None = None,
+        styled: bool = False,
+    ) -> None:
         super().__init__(task, scene, model)
         self.legged_scene = scene
         self.info = robot_info(task.robot)
         self.spec = legged_feature_spec(model, self.info)
-        self.features = task.features
+        self.style = style
         self.half_width = robot_footprint(model, self.info).half_width
         self.walker = walker = task.walker
+        self.max_speed = walker.max_speed if style is None else style.max_speed
+        self.max_yaw_rate = walker.max_yaw_rate if style is None else style.max_yaw_rate
+        self._base_features = task.features
+        self._set_features(task.features, styled)
         self.route = FloorRoute(
             scene,
             self.half_width,
             ROUTE_MARGIN_M,
-            config=RouteConfig(max_speed=walker.max_speed, max_yaw_rate=walker.max_yaw_rate),
+            config=RouteConfig(max_speed=self.max_speed, max_yaw_rate=self.max_yaw_rate),
         )
         self.goal_xy = np.asarray(scene.goal[:2], dtype=float)
         self.classes = GeomClasses(model)
@@ -263,7 +277,31 @@ class LeggedStage(Stage[LeggedObservation]):
         self._fallen_geoms = _fall_geoms(model, self.info.base_body, self._feet, walker.feet_only)
         self.standing_z = _standing_height(model, self.spec.base_body)
         self.history = BaseHistory(0.02, self.features.window_s)
+
+    def _set_features(self, base: LeggedFeatureConfig, styled: bool) -> None:
+        """Features of this style: the future at its speed and turn rate; with ``styled``,
+        the one-hot of every style of the robot (the style must then be given)."""
+        styles = robot_styles(self.task.robot)
+        if styled and (not styles or self.style is None):
+            raise ConfigError(f"a styled {self.task.robot} input needs a style")
+        self.features = replace(
+            base,
+            nominal_speed=self.max_speed,
+            max_yaw_rate=self.max_yaw_rate,
+            n_styles=len(styles) if styled else 0,
+        )
+        self._style_w = (
+            style_one_hot(self.task.robot, self.style.name, self.features.n_samples)
+            if styled and self.style is not None
+            else None
+        )
         self._input_names = legged_input_layout(self.spec.n_joints, self.features).names
+
+    def period_s(self) -> float:
+        """The cycle of this stage's gait [s]."""
+        if self.style is None:
+            return self.walker.period_s()
+        return float(self.style.expert_config(self.walker.default_config()).gait_spec().period_s)
 
     def begin(self, settings: EpisodeSettings) -> None:
         self.history = BaseHistory(settings.control_period_s, self.features.window_s)
@@ -272,7 +310,7 @@ class LeggedStage(Stage[LeggedObservation]):
         length = self.route.length(self._start_xy())
         if not math.isfinite(length):
             length = float(np.linalg.norm(self.goal_xy - self._start_xy()))
-        speed = SPEED_SHARE * self.walker.max_speed
+        speed = SPEED_SHARE * self.max_speed
         return max(settings.max_time_s, length / speed + TIME_SLACK_S)
 
     def _start_xy(self) -> np.ndarray:
@@ -282,7 +320,7 @@ class LeggedStage(Stage[LeggedObservation]):
         pose = base_pose(data, self.spec)
         self.history.push(pose)
         groups = legged_feature_groups(
-            self.model, data, self.spec, self.history, self.route, self.features
+            self.model, data, self.spec, self.history, self.route, self.features, self._style_w
         )
         return LeggedObservation(
             state=measure(self.model, data, self.info.base_body),
@@ -328,6 +366,8 @@ class LeggedStage(Stage[LeggedObservation]):
         )
 
     def expert(self, settings: EpisodeSettings, config: Any = None) -> LeggedExpertPolicy:
+        if self.style is not None:
+            config = self.style.expert_config(config or self.walker.default_config())
         expert = self.walker.make_expert(self.model, config, settings.control_period_s)
         return LeggedExpertPolicy(expert, self.route)
 
@@ -341,12 +381,27 @@ class LeggedStage(Stage[LeggedObservation]):
         pfnn = load_pfnn(
             path, robot=self.task.robot, joint_names=actuated_joint_names(self.model)
         )
+        styled = "traj_style" in pfnn.input_layout.names
+        default = self._default_style()
+        if not styled and self.style is not None and self.style != default:
+            raise ConfigError(
+                f"model {path} has no style input: it walks the "
+                f"{default.name if default else 'default'} only, not {self.style.name!r}"
+            )
+        if styled != bool(self.features.n_styles):
+            if styled and self.style is None:
+                self.style = self._default_style()
+            self._set_features(self._base_features, styled)  # the input the model reads
         lay_in, lay_out = self.task.layouts(self.features)
         ctrl = LeggedPFNNController(
             PFNNRuntime(pfnn, mode=mode), pfnn.input_layout, pfnn.output_layout, lay_in, lay_out
         )
-        step = TWO_PI * pfnn.control_period_s / self.walker.period_s()
+        step = TWO_PI * pfnn.control_period_s / self.period_s()
         return LeggedPFNNPolicy(ctrl, step)
+
+    def _default_style(self) -> Style | None:
+        styles = robot_styles(self.task.robot)
+        return styles[0] if styles else None
 
     def rows(
         self,
@@ -486,11 +541,24 @@ class LeggedWalkTask(Task[LeggedObservation]):
     def scene(self, seed: int, *, start_noise_rad: float = 0.0) -> LeggedScene:
         return legged_scene_from_seed(self.robot, seed, self.scene_config)
 
-    def stage(self, scene: Any, model: mujoco.MjModel | None = None) -> LeggedStage:
+    def stage(
+        self,
+        scene: Any,
+        model: mujoco.MjModel | None = None,
+        *,
+        style: str | None = None,
+        styled: bool = False,
+    ) -> LeggedStage:
+        """The walk on ``scene`` in ``style`` (a name of :data:`sim.legged.styles.STYLES`;
+        None: the walker's own limits, as an unstyled model was trained), its input with the
+        style one-hot when ``styled``."""
         if not isinstance(scene, LeggedScene):
             raise ConfigError(f"the {self.robot}'s walk needs a legged scene, got {scene!r}")
+        st = None if style is None else style_by_name(self.robot, style)
+        if styled and st is None:
+            st = robot_styles(self.robot)[0] if robot_styles(self.robot) else None
         return LeggedStage(
-            self, scene, model if model is not None else compile_legged_scene(scene)
+            self, scene, model if model is not None else compile_legged_scene(scene), st, styled
         )
 
     def layouts(self, features: Any) -> tuple[Layout, Layout]:
@@ -507,13 +575,16 @@ class LeggedWalkTask(Task[LeggedObservation]):
         from sim.legged.mirror import Mirror
 
         lay_in, lay_out = self.layouts(features)
+        base = self.walker.default_config()
+        gaits = [s.expert_config(base).gait_spec() for s in robot_styles(self.robot)]
         mirror = Mirror(
             load_model(self.robot),
             robot_info(self.robot).foot_geoms,
             features or self.features,
-            self.walker.default_config().gait_spec(),
+            base.gait_spec(),
             lay_in,
             lay_out,
+            style_gaits=gaits if "traj_style" in lay_in.names else None,
         )
         out = mirror.rows(X, Y, P)
         return out[0].astype(X.dtype), out[1].astype(Y.dtype), out[2].astype(P.dtype)
@@ -523,6 +594,22 @@ class LeggedWalkTask(Task[LeggedObservation]):
 
     def datagen_defaults(self) -> dict[str, float]:
         return {**super().datagen_defaults(), "stop_tolerance_m": 0.10}
+
+
+def stage_in_style(
+    task: Task[Any], scene: Any, style: str | None, styled: bool = False
+) -> Stage[Any]:
+    """``task.stage(scene)``, in legged ``style`` (None: the task's own) with the style
+    one-hot in the input when ``styled``.
+
+    Raises:
+        ConfigError: a style for a task without styles.
+    """
+    if style is None and not styled:
+        return task.stage(scene)
+    if not isinstance(task, LeggedWalkTask):
+        raise ConfigError(f"the {task.robot}'s {task.name} task has no styles")
+    return task.stage(scene, style=style, styled=styled)
 
 
 register("quadruped", lambda: LeggedWalkTask("quadruped"))

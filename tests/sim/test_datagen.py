@@ -291,3 +291,24 @@ def test_recover_lets_the_expert_drive_on_from_where_the_pfnn_stalled() -> None:
         assert pol.switch_step is None
     with pytest.raises(ConfigError, match="'recover' needs a handover_model"):
         DatagenConfig(aggregation="recover")
+
+
+def test_a_styled_legged_episode_walks_and_records_its_drawn_style() -> None:
+    from sim.datagen import run_datagen_episode
+    from sim.legged.styles import draw_style, robot_styles
+    from sim.task import task_for
+
+    names = ("trot-slow", "walk-slow")
+    cfg = DatagenConfig(robot="quadruped", episodes=1, styles=",".join(names))
+    seed = next(s for s in range(20) if draw_style(names, s) == "walk-slow")
+    oc = run_datagen_episode(seed, cfg)
+    assert oc.ok, oc.reason
+    assert oc.summary["style"] == "walk-slow"
+    lay_in, lay_out = task_for("quadruped").layouts(cfg.features)
+    assert oc.X is not None
+    w = oc.X[:, lay_in.slice("traj_style")].reshape(len(oc.X), cfg.features.n_samples, -1)
+    col = [s.name for s in robot_styles("quadruped")].index("walk-slow")
+    assert np.all(w[:, :, col] == 1.0) and np.all(w.sum(axis=2) == 1.0)
+    # the walk's phase step: one 1.2 s cycle at 50 Hz is 60 steps
+    dp = oc.Y[:, lay_out.slice("phase_delta")]
+    assert np.median(dp) == pytest.approx(2 * np.pi * 0.02 / 1.2, rel=1e-5)

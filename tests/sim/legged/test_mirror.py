@@ -97,3 +97,39 @@ def test_mirroring_twice_is_the_identity() -> None:
     np.testing.assert_allclose(X2, X)
     np.testing.assert_allclose(Y2, Y)
     np.testing.assert_allclose(P2, P)
+
+
+def test_mirror_keeps_the_style_and_shifts_each_row_by_its_gait() -> None:
+    cfg = dataclasses.replace(TASK.features, n_styles=3)
+    lay_in, lay_out = TASK.layouts(cfg)
+    rng = np.random.default_rng(4)
+    X, Y = rng.normal(size=(6, lay_in.size)), rng.normal(size=(6, lay_out.size))
+    style = np.array([0, 1, 2, 2, 1, 0])
+    w = np.zeros((6, cfg.n_samples, 3))
+    w[np.arange(6), :, style] = 1.0
+    X[:, lay_in.slice("traj_style")] = w.reshape(6, -1)
+    P = rng.uniform(0, 2 * np.pi, 6)
+    # a bound (front pair, then hind pair) as a third style: its mirror image needs no shift
+    odd = dataclasses.replace(trot(), name="bound", offsets=(0.0, 0.0, 0.5, 0.5))
+    assert phase_shift(odd, np.array([1, 0, 3, 2])) == pytest.approx(0.0)
+    model = compile_legged_scene(TASK.scene(0))
+    mir = Mirror(model, FEET, cfg, trot(), lay_in, lay_out, style_gaits=[trot(), walk(), odd])
+    Xm, _, Pm = mir.rows(X, Y, P)
+    sty = lay_in.slice("traj_style")
+    np.testing.assert_array_equal(Xm[:, sty], X[:, sty])
+    shift = np.array([np.pi, np.pi, 0.0])[style]
+    np.testing.assert_allclose(Pm, (P + shift) % (2 * np.pi))
+    with pytest.raises(ConfigError, match="2 style gaits for a style input of 3"):
+        Mirror(model, FEET, cfg, trot(), lay_in, lay_out, style_gaits=[trot(), walk()])
+
+
+def test_task_mirrors_styled_rows_with_their_styles() -> None:
+    cfg = dataclasses.replace(TASK.features, n_styles=3)
+    lay_in, lay_out = TASK.layouts(cfg)
+    X = np.zeros((2, lay_in.size), np.float32)
+    X[:, lay_in.slice("traj_style")] = np.tile([0.0, 0.0, 1.0], cfg.n_samples)
+    Y, P = np.zeros((2, lay_out.size), np.float32), np.zeros(2, np.float32)
+    Xm, _, Pm = TASK.mirror_rows(X, Y, P, cfg)
+    sty = lay_in.slice("traj_style")
+    np.testing.assert_array_equal(Xm[:, sty], X[:, sty])
+    np.testing.assert_allclose(Pm, np.pi, rtol=1e-6)  # the walk mirrors by half a cycle

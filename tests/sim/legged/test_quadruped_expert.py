@@ -120,20 +120,21 @@ class Walk:
 
 
 def _walk(model: mujoco.MjModel, vx: float, wz: float, seconds: float = 10.0,
-          cfg: QuadrupedExpertConfig | None = None) -> Walk:
-    env = Env(model, EnvConfig(control_period_s=PERIOD))
+          cfg: QuadrupedExpertConfig | None = None, period: float = PERIOD,
+          phase: float = 0.0) -> Walk:
+    env = Env(model, EnvConfig(control_period_s=period))
     env.reset()
     data = env.data
     reset_home(model, data)
     floor = model.geom("floor").id
     feet = [model.geom(f"{leg}_foot").id for leg in LEGS]
     h0 = float(data.body("trunk").xpos[2])
-    ex = QuadrupedExpert(model, cfg, PERIOD)
-    ex.reset(env.state().q)
+    ex = QuadrupedExpert(model, cfg, period)
+    ex.reset(env.state().q, phase)
     ex.command(vx, wz)
     speeds, rates, herr, match = [], [], [], []
     fell = False
-    for _ in range(round(seconds / PERIOD)):
+    for _ in range(round(seconds / period)):
         env.step(ex.step(measure(model, data)))
         yaw = quat_to_rpy(data.qpos[3:7])[2]
         touch = np.zeros(4, dtype=bool)
@@ -181,6 +182,42 @@ def test_walk_gait_walks_slowly(model: mujoco.MjModel) -> None:
     w = _walk(model, 0.05, 0.0, cfg=QuadrupedExpertConfig(gait="walk"))
     assert not w.fell
     assert w.speed == pytest.approx(0.05, rel=0.2)
+
+
+@pytest.mark.parametrize("wz", [-0.3, 0.3])
+@pytest.mark.parametrize("phase", [0.0, math.pi])
+def test_walk_style_turns_both_ways_from_either_half_cycle(
+    model: mujoco.MjModel, wz: float, phase: float
+) -> None:
+    # Low-passed speed feedback fought the walk's own sway: turning right at 0.1 m/s from
+    # phase 0 fell at 3.1 s (and left from phase pi, its mirror image); with the cycle mean
+    # the walk-slow style's sharpest turn (0.3 rad/s, at 0.06 m/s after the turn slowdown)
+    # holds both ways. 15 s here: five times the old time to fall.
+    from sim.legged.styles import style_by_name
+
+    cfg = style_by_name("quadruped", "walk-slow").expert_config(QuadrupedExpertConfig())
+    w = _walk(model, 0.1, wz, seconds=15.0, cfg=cfg, period=0.02, phase=phase)
+    assert not w.fell
+    assert w.yaw_rate == pytest.approx(wz, rel=SPEED_TOL)
+    assert w.speed == pytest.approx(0.06, rel=SPEED_TOL)
+
+
+def test_walk_smooths_speed_over_a_cycle_and_the_trot_low_passes() -> None:
+    assert QuadrupedExpertConfig(gait="walk").velocity_filter() == "cycle"
+    assert QuadrupedExpertConfig().velocity_filter() == "lowpass"
+    with pytest.raises(ConfigError, match="unknown vel_filter 'median'"):
+        QuadrupedExpertConfig(vel_filter="median").velocity_filter()
+
+
+def test_an_unreachable_foot_stays_at_its_height(model: mujoco.MjModel) -> None:
+    ex = QuadrupedExpert(model, None, PERIOD)
+    far = ex.neutral[0] + np.array([-0.2, 0.05, 0.0])  # 20 cm behind neutral: out of reach
+    q = ex._reach(0, far)
+    got = ex.kin.fk(np.concatenate([q, np.zeros(9)]))[0]
+    assert got[2] == pytest.approx(far[2], abs=1e-6)  # on the floor, not pulled up to the hip
+    # on the way from neutral to the target, at the edge of the workspace
+    d = (got - ex.neutral[0])[:2] / (far - ex.neutral[0])[:2]
+    assert d[0] == pytest.approx(d[1], abs=1e-6) and 0.0 < d[0] < 1.0
 
 
 def test_feedback_closes_the_open_loop_shortfall(model: mujoco.MjModel) -> None:
