@@ -10,11 +10,13 @@ so geoms approach ``d_min`` geometrically and never cross it to first order, and
 nearer than ``d_min`` (the linearisation creeps under a steady pull, or the clip starts
 there) is pushed back out at the same rate: a pull that creeps by ``c`` per step settles
 ``c / gain`` inside the margin instead of in contact. Two things differ from
-:class:`mink.CollisionAvoidanceLimit` (mink 1.3), whose pair handling and broadphase it
-reuses: mink divides the bound by the step's ``dt``, a velocity bound on what the QP treats
+:class:`mink.CollisionAvoidanceLimit` (mink 1.3), whose pair handling it reuses: mink divides the bound by the step's ``dt``, a velocity bound on what the QP treats
 as a displacement, which lets a step of ``dt`` < 1 s close ``1 / dt`` times the gap and pass
 through; and mink only stops a pair inside ``d_min`` from approaching, so what crept in stays
-and ends in contact. Only the rows of pairs within detection distance enter the QP.
+and ends in contact. Only the rows of pairs within detection distance enter the QP; the exact
+distance is computed only for pairs whose bounding spheres come that near and that the
+stance pins do not both hold (a numpy cut over all pairs at once).
+
 """
 
 from __future__ import annotations
@@ -47,26 +49,53 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     """
 
     relaxed: bool = False
-    held_bodies: frozenset[int] = frozenset()
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        pairs = np.array(self.geom_id_pairs, dtype=int).reshape(-1, 2)
+        self._g1, self._g2 = pairs.T
+        rb = self.model.geom_rbound
+        # bounding spheres (MuJoCo's mj_filterSphere); a plane or height field has none
+        self._unbounded = (rb[self._g1] <= 0) | (rb[self._g2] <= 0)
+        self._reach = np.where(self._unbounded, np.inf,
+                               rb[self._g1] + rb[self._g2] + self.collision_detection_distance)
+        self._reach2 = self._reach**2
+        self._held: frozenset[int] = frozenset()
+        self._open = np.ones(len(pairs), dtype=bool)
+
+    @property
+    def held_bodies(self) -> frozenset[int]:
+        """Bodies held in place by stance pins (see the class docstring)."""
+        return self._held
+
+    @held_bodies.setter
+    def held_bodies(self, bodies: frozenset[int]) -> None:
+        if bodies != self._held:
+            self._held = frozenset(bodies)
+            held = np.array(sorted(self._held), dtype=int)
+            b1 = self.model.geom_bodyid[self._g1]
+            b2 = self.model.geom_bodyid[self._g2]
+            self._open = ~(np.isin(b1, held) & np.isin(b2, np.append(held, 0)))
+
+    def candidates(self, data: mujoco.MjData) -> np.ndarray:
+        """Indices of the pairs not held whose bounding spheres come within detection
+        distance (the others cannot), for the exact distance."""
+        xpos = data.geom_xpos
+        gap = xpos[self._g1] - xpos[self._g2]
+        near = np.einsum("ij,ij->i", gap, gap) <= self._reach2
+        return np.flatnonzero(near & self._open)
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
                                 ) -> mink.limits.Constraint:  # fmt: skip
         model, data = self.model, configuration.data
         distmax = self.collision_detection_distance
         d_min = self.minimum_distance_from_collisions
-        if self.broadphase and self.max_num_contacts >= self.broadphase_min_pairs:
-            indices = self._broadphase_survivors(data)
-        else:
-            indices = np.arange(self.max_num_contacts)
         rows: list[np.ndarray] = []
         bounds: list[float] = []
-        held = self.held_bodies
-        body = model.geom_bodyid
-        for i in indices:
-            g1, g2 = self.geom_id_pairs[i]
-            if held and body[g1] in held and (body[g2] in held or body[g2] == 0):
-                continue
-            dist = mujoco.mj_geomDistance(model, data, g1, g2, distmax, self._fromto)
+        pairs, fromto = self.geom_id_pairs, self._fromto
+        for i in self.candidates(data).tolist():
+            g1, g2 = pairs[i]
+            dist = mujoco.mj_geomDistance(model, data, g1, g2, distmax, fromto)
             if dist >= distmax - 1e-12:
                 continue
             row = compute_contact_normal_jacobian(model, data, g1, g2, self._fromto,
@@ -106,68 +135,78 @@ class FloorLimit(mink.Limit):
         self.d_min = minimum_distance_from_floor
         self.detection_m = detection_m
         self.gain = gain
-        self.held_bodies: frozenset[int] = frozenset()
+        self._held: frozenset[int] = frozenset()
+        self._free = np.ones(len(self.geoms), dtype=bool)
+        self._body = model.geom_bodyid[self.geoms].astype(int)
         self._jacp = np.zeros((3, model.nv))
+        # the lowest point of geom g is c + R (-sign(R[2]) * axial) + radial * u - (0, 0, drop)
+        # with u the unit horizontal direction of its axis' downward tilt: a box reaches
+        # down along every axis, a capsule or cylinder along its axis (plus the cylinder's
+        # rim), a sphere (and any other shape, by its bounding sphere) straight down
         t = model.geom_type[self.geoms]
-        self._kind = np.select(
-            [t == mujoco.mjtGeom.mjGEOM_SPHERE, t == mujoco.mjtGeom.mjGEOM_CAPSULE,
-             t == mujoco.mjtGeom.mjGEOM_BOX, t == mujoco.mjtGeom.mjGEOM_CYLINDER],
-            [0, 1, 2, 3], 4)  # fmt: skip
-        self._size = model.geom_size[self.geoms]
+        size = model.geom_size[self.geoms]
+        box = t == mujoco.mjtGeom.mjGEOM_BOX
+        tube = (t == mujoco.mjtGeom.mjGEOM_CAPSULE) | (t == mujoco.mjtGeom.mjGEOM_CYLINDER)
+        self._axial = np.where(box[:, None], size, 0.0)
+        self._axial[tube, 2] = size[tube, 1]
+        self._radial = np.where(t == mujoco.mjtGeom.mjGEOM_CYLINDER, size[:, 0], 0.0)
+        round_end = (t == mujoco.mjtGeom.mjGEOM_SPHERE) | (t == mujoco.mjtGeom.mjGEOM_CAPSULE)
+        self._drop = np.select([round_end, box | tube], [size[:, 0], 0.0],
+                               model.geom_rbound[self.geoms])  # fmt: skip
         self._rbound = model.geom_rbound[self.geoms]
+
+    @property
+    def held_bodies(self) -> frozenset[int]:
+        """Bodies held by stance pins: their geoms are left to the pins."""
+        return self._held
+
+    @held_bodies.setter
+    def held_bodies(self, bodies: frozenset[int]) -> None:
+        if bodies != self._held:
+            self._held = frozenset(bodies)
+            self._free = ~np.isin(self.model.geom_bodyid[self.geoms], list(self._held))
 
     def lowest_points(self, data: mujoco.MjData, which: np.ndarray | None = None
                       ) -> np.ndarray:  # fmt: skip
         """World positions ``(G, 3)`` [m] of each geom's lowest point (``which``: indices
         into the limit's geoms, default all)."""
-        sel = np.arange(len(self.geoms)) if which is None else which
+        sel = slice(None) if which is None else which
         geoms = self.geoms[sel]
-        c = data.geom_xpos[geoms]
         rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
-        size, kind, rbound = self._size[sel], self._kind[sel], self._rbound[sel]
-        axis = rot[:, :, 2]
-        down = -np.sign(axis[:, 2:3])  # the end of the axis that points down
-        p = c.copy()
-        # capsule and cylinder: the lower end of the axis
-        cap = (kind == 1) | (kind == 3)
-        p[cap] += down[cap] * size[cap, 1:2] * axis[cap]
-        p[kind == 1, 2] -= size[kind == 1, 0]
-        p[kind == 0, 2] -= size[kind == 0, 0]
-        cyl = kind == 3  # the rim point of the lower cap furthest down
-        if cyl.any():
-            radial = -(np.eye(3)[2] - axis[cyl, 2:3] * axis[cyl])
-            n = np.linalg.norm(radial, axis=1, keepdims=True)
-            p[cyl] += np.where(n > 1e-9, radial / np.maximum(n, 1e-12), 0.0) * size[cyl, :1]
-        box = kind == 2
-        if box.any():
-            sign = -np.sign(rot[box, 2, :])  # (B, 3): each box axis towards the floor
-            p[box] += np.einsum("bij,bj->bi", rot[box], sign * size[box])
-        other = kind == 4
-        p[other, 2] -= rbound[other]
+        down = -np.sign(rot[:, 2, :]) * self._axial[sel]  # (G, 3), local
+        p = data.geom_xpos[geoms] + np.einsum("gij,gj->gi", rot, down)
+        p[:, 2] -= self._drop[sel]
+        radial = self._radial[sel]
+        if radial.any():
+            axis = rot[:, :, 2]
+            u = axis * axis[:, 2:3]
+            u[:, 2] -= 1.0  # -(e_z - a_z a): horizontal, towards where the axis dips
+            n = np.linalg.norm(u, axis=1, keepdims=True)
+            p += np.where(n > 1e-9, u / np.maximum(n, 1e-12), 0.0) * radial[:, None]
         return p
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
                                 ) -> mink.limits.Constraint:  # fmt: skip
         model, data = self.model, configuration.data
-        # a geom whose bounding sphere clears the detection height needs no exact point
+        # a geom whose bounding sphere clears the detection height needs no exact point,
+        # and a held one is the pins' business
         low = np.flatnonzero(
-            data.geom_xpos[self.geoms, 2] - self._rbound < self.floor_z + self.detection_m
+            (data.geom_xpos[self.geoms, 2] - self._rbound < self.floor_z + self.detection_m)
+            & self._free
         )
         if not low.size:
             return mink.limits.Constraint()
         pts = self.lowest_points(data, low)
         z = pts[:, 2] - self.floor_z
-        rows, bounds = [], []
-        for i in np.flatnonzero(z < self.detection_m):
-            body = int(model.geom_bodyid[self.geoms[low[i]]])
-            if body in self.held_bodies:
-                continue
-            mujoco.mj_jac(model, data, self._jacp, None, pts[i], body)
-            rows.append(-self._jacp[2].copy())
-            bounds.append(self.gain * (z[i] - self.d_min))
-        if not rows:
+        near = np.flatnonzero(z < self.detection_m)
+        if not near.size:
             return mink.limits.Constraint()
-        return mink.limits.Constraint(G=np.array(rows), h=np.array(bounds))
+        G = np.empty((len(near), model.nv))
+        jacp = self._jacp
+        for r, i in enumerate(near):
+            mujoco.mj_jac(model, data, jacp, None, pts[i], self._body[low[i]])
+            G[r] = -jacp[2]
+        return mink.limits.Constraint(G=G, h=self.gain * (z[near] - self.d_min))
 
 
 def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:

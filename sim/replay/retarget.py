@@ -41,7 +41,7 @@ from sim.replay.collision import (
 )
 from sim.replay.maps import RetargetMap, check_robot
 from sim.replay.pins import PointPin, pin_pose_here, pose_pin
-from sim.replay.step import JointBox, solve_step
+from sim.replay.step import JointBox, Posture, solve_step
 from sim.replay.targets import TargetTrajectory
 from sim.robot import actuated_joint_names, home_key_id
 
@@ -161,7 +161,7 @@ class Retargeter:
                       for t in rmap.targets]  # fmt: skip
         self.root_task = mink.FrameTask(rmap.root.frame, "body", position_cost=0.0,
                                         orientation_cost=0.0, lm_damping=1e-2)  # fmt: skip
-        self.posture = mink.PostureTask(self.model, cost=rmap.posture_cost)
+        self.posture = Posture(self.model, cost=rmap.posture_cost)
         self.posture.set_target(self.q_home)
         pairs = reachable_pairs(self.model, self_collision_pairs(self.model),
                                 self.cfg.collision_margin_m + _REACH_SLACK_M)  # fmt: skip

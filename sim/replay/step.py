@@ -19,12 +19,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import daqp  # type: ignore[import-not-found]  # the QP solver mink's qpsolvers uses here
 import mink
 import mujoco
 import numpy as np
-import qpsolvers
 
 _FAR = 1e30  # DAQP's "no bound"
+_EQUALITY = 5  # DAQP's sense of an equality row
 
 
 class JointBox:
@@ -48,6 +49,8 @@ class JointBox:
         self.hi = np.where(limited, model.jnt_range[joints, 1], np.inf)
         self.speed = np.array([speeds.get(model.joint(j).name, np.inf) for j in joints])
         self.gain = gain
+        self._lb = np.full(self.nv, -_FAR)
+        self._ub = np.full(self.nv, _FAR)
 
     def bounds(self, q: np.ndarray, dt: float, speed: bool = True
                ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -57,43 +60,80 @@ class JointBox:
         lo = self.gain * (self.lo - qj)
         hi = self.gain * (self.hi - qj)
         if speed:
-            lo = np.maximum(lo, -self.speed * dt)
-            hi = np.minimum(hi, self.speed * dt)
-        hi = np.maximum(hi, np.minimum(lo, 0.0))  # beyond a limit: the way back stays open
-        lo = np.minimum(lo, np.maximum(hi, 0.0))
-        lb = np.full(self.nv, -_FAR)
-        ub = np.full(self.nv, _FAR)
-        lb[self.dof] = np.clip(lo, -_FAR, _FAR)
-        ub[self.dof] = np.clip(hi, -_FAR, _FAR)
+            reach = self.speed * dt
+            np.maximum(lo, -reach, out=lo)
+            np.minimum(hi, reach, out=hi)
+        np.maximum(hi, np.minimum(lo, 0.0), out=hi)  # beyond a limit: the way back stays open
+        np.minimum(lo, np.maximum(hi, 0.0), out=lo)
+        lb = self._lb.copy()
+        ub = self._ub.copy()
+        lb[self.dof] = np.maximum(lo, -_FAR)
+        ub[self.dof] = np.minimum(hi, _FAR)
         return lb, ub
 
 
 def objective(configuration: mink.Configuration, tasks: Sequence[mink.Task], damping: float
               ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """``(H (nv, nv), c (nv,))`` of the tasks plus Levenberg-Marquardt ``damping``."""
+    """``(H (nv, nv), c (nv,))`` of the tasks plus Levenberg-Marquardt ``damping``.
+
+    The sum over tasks of ``|W_t dq - e_t|^2`` (mink's residual form), assembled as
+    ``W^T W`` of the stacked rows; a posture task, whose Jacobian is the identity, adds its
+    diagonal directly.
+    """
     nv = configuration.model.nv
     rows, errs = [], []
     mu = damping
-    H_dense = np.zeros((nv, nv))
-    c_dense = np.zeros(nv)
+    diag = np.zeros(nv)
+    c = np.zeros(nv)
+    H_dense = None
     for task in tasks:
+        if isinstance(task, Posture):
+            w2, we, m = task.residual_terms(configuration)
+            diag += w2
+            c -= we
+            mu += m
+            continue
         res = task.compute_qp_residual(configuration)
         if res is None:
             H_t, c_t = task.compute_qp_objective(configuration)
-            H_dense += H_t
-            c_dense += c_t
+            H_dense = H_t if H_dense is None else H_dense + H_t
+            c += c_t
         else:
             rows.append(res[0])
             errs.append(res[1])
             mu += res[2]
     if rows:
         W = np.vstack(rows)
-        H = W.T @ W + H_dense
-        c = c_dense - np.concatenate(errs) @ W
+        H = W.T @ W
+        c -= np.concatenate(errs) @ W
     else:
-        H, c = H_dense, c_dense
-    H.flat[:: nv + 1] += mu
+        H = np.zeros((nv, nv))
+    if H_dense is not None:
+        H += H_dense
+    H.flat[:: nv + 1] += diag + mu
     return H, c
+
+
+class Posture(mink.PostureTask):
+    """:class:`mink.PostureTask` whose Jacobian (the identity, free-joint columns 0) the
+    objective adds as a diagonal instead of ``nv`` stacked rows; arguments as mink's."""
+
+    def __init__(self, model: mujoco.MjModel, cost: float | np.ndarray, gain: float = 1.0,
+                 lm_damping: float = 0.0) -> None:  # fmt: skip
+        super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
+        free = [model.jnt_dofadr[j] + k for j in range(model.njnt)
+                if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE for k in range(6)]  # fmt: skip
+        self.dof_mask = np.ones(model.nv)
+        self.dof_mask[free] = 0.0
+
+    def residual_terms(self, configuration: mink.Configuration
+                       ) -> tuple[np.ndarray, np.ndarray, float]:  # fmt: skip
+        """With ``W = diag(w)`` and ``r = w (-gain e)``: ``(w^2, W^T r, lm_damping |r|^2)``,
+        each ``(nv,)`` but the last."""
+        e = self.compute_error(configuration)  # (nv,), 0 on the free joints
+        w = self.cost * self.dof_mask
+        r = w * (-self.gain * e)
+        return w * w, w * r, self.lm_damping * float(r @ r)
 
 
 def solve_step(
@@ -124,8 +164,32 @@ def solve_step(
     if constraints:
         A = np.vstack([t.compute_jacobian(configuration) for t in constraints])
         b = np.concatenate([-t.gain * t.compute_error(configuration) for t in constraints])
-    problem = qpsolvers.Problem(H, c, G, h, A, b, box[0], box[1])
-    result = qpsolvers.solve_problem(problem, solver="daqp")
-    if not result.found or result.x is None:
+    x = solve_qp(H, c, G, h, A, b, box[0], box[1])
+    if x is None:
         raise mink.NoSolutionFound("daqp")
-    return np.asarray(result.x) / dt
+    return x / dt
+
+
+def solve_qp(H: np.ndarray, c: np.ndarray, G: np.ndarray | None, h: np.ndarray | None,
+             A: np.ndarray | None, b: np.ndarray | None, lb: np.ndarray, ub: np.ndarray
+             ) -> np.ndarray | None:  # fmt: skip
+    """``argmin 1/2 x^T H x + c^T x`` s.t. ``G x <= h``, ``A x = b``, ``lb <= x <= ub``
+    by DAQP (called directly: the problem is small and built on every step, so a generic
+    wrapper's checks and copies would cost as much as the solve); None when infeasible."""
+    nv = len(c)
+    m_in = 0 if G is None else len(G)
+    m_eq = 0 if A is None else len(A)
+    parts = [M for M in (G, A) if M is not None and len(M)]
+    rows = np.vstack(parts) if parts else np.zeros((0, nv))
+    upper = np.empty(nv + m_in + m_eq)
+    lower = np.full(nv + m_in + m_eq, -_FAR)
+    upper[:nv] = ub
+    lower[:nv] = lb
+    if m_in:
+        upper[nv : nv + m_in] = h
+    if m_eq:
+        upper[nv + m_in :] = b
+    sense = np.zeros(nv + m_in + m_eq, dtype=np.int32)
+    sense[nv + m_in :] = _EQUALITY
+    x, _, exitflag, _ = daqp.solve(H, c, rows, upper, lower, sense)
+    return np.asarray(x) if exitflag > 0 else None
