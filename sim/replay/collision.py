@@ -57,8 +57,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         rb = self.model.geom_rbound
         # bounding spheres (MuJoCo's mj_filterSphere); a plane or height field has none
         self._unbounded = (rb[self._g1] <= 0) | (rb[self._g2] <= 0)
-        self._reach = np.where(self._unbounded, np.inf,
-                               rb[self._g1] + rb[self._g2] + self.collision_detection_distance)
+        self._reach = np.where(
+            self._unbounded, np.inf, rb[self._g1] + rb[self._g2] + self.collision_detection_distance
+        )
         self._reach2 = self._reach**2
         self._held: frozenset[int] = frozenset()
         self._open = np.ones(len(pairs), dtype=bool)
