@@ -10,9 +10,10 @@ so geoms approach ``d_min`` geometrically and never cross it to first order, and
 nearer than ``d_min`` (the linearisation creeps under a steady pull, or the clip starts
 there) is pushed back out at the same rate: a pull that creeps by ``c`` per step settles
 ``c / gain`` inside the margin instead of in contact. Two things differ from
-:class:`mink.CollisionAvoidanceLimit` (mink 1.3), whose pair handling it reuses: mink divides the bound by the step's ``dt``, a velocity bound on what the QP treats
-as a displacement, which lets a step of ``dt`` < 1 s close ``1 / dt`` times the gap and pass
-through; and mink only stops a pair inside ``d_min`` from approaching, so what crept in stays
+:class:`mink.CollisionAvoidanceLimit` (mink 1.3), whose pair handling it reuses: mink divides
+the bound by the step's ``dt``, a velocity bound on what the QP treats as a displacement,
+which lets a step of ``dt`` < 1 s close ``1 / dt`` times the gap and pass through; and mink
+only stops a pair inside ``d_min`` from approaching, so what crept in stays
 and ends in contact. Only the rows of pairs within detection distance enter the QP; the exact
 distance is computed only for pairs whose bounding spheres come that near and that the
 stance pins do not both hold (a numpy cut over all pairs at once).
@@ -274,24 +275,45 @@ def reachable_pairs(
 
 def _sample_reach(model: mujoco.MjModel, pairs: np.ndarray, within_m: float, samples: int,
                   rng: np.random.Generator) -> list[tuple[int, int]]:  # fmt: skip
+    """Pairs nearer than ``within_m`` at home or in one of ``samples`` random configurations.
+
+    The poses of the pairs' geoms in every configuration are computed first, so the bounding
+    spheres cut all (configuration, pair) combinations at once; the exact distance is then
+    measured only where the spheres come that near, nearest first, with the two geoms put in
+    their poses of that configuration (the distance depends on nothing else), until each
+    pair is found near or has no such configuration left.
+    """
     data = mujoco.MjData(model)
     jnt = model.actuator_trnid[:, 0]
     adr = model.jnt_qposadr[jnt]
     lo, hi = model.jnt_range[jnt].T
-    rsum = model.geom_rbound[pairs[:, 0]] + model.geom_rbound[pairs[:, 1]]
-    near = np.zeros(len(pairs), dtype=bool)
-    home = model.key_qpos[home_key_id(model)]
+    geoms, inv = np.unique(pairs, return_inverse=True)
+    i1, i2 = inv.reshape(-1, 2).T
+    xpos = np.empty((samples + 1, len(geoms), 3))
+    xmat = np.empty((samples + 1, len(geoms), 9))
+    data.qpos[:] = model.key_qpos[home_key_id(model)]
+    draws = rng.uniform(lo, hi, size=(samples, len(adr)))
     for s in range(samples + 1):
-        data.qpos[:] = home
         if s:
-            data.qpos[adr] = rng.uniform(lo, hi)
+            data.qpos[adr] = draws[s - 1]
         mujoco.mj_kinematics(model, data)
-        gap = data.geom_xpos[pairs[:, 0]] - data.geom_xpos[pairs[:, 1]]
-        sphere = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - rsum  # a lower bound
-        for i in np.flatnonzero(~near & (sphere < within_m)):
-            near[i] = mujoco.mj_geomDistance(model, data, *pairs[i], within_m, None) < within_m
-        if near.all():
-            break
+        xpos[s] = data.geom_xpos[geoms]
+        xmat[s] = data.geom_xmat[geoms]
+    xpos = np.ascontiguousarray(xpos.transpose(1, 0, 2))  # (G, S+1, 3): per geom
+    xmat = np.ascontiguousarray(xmat.transpose(1, 0, 2))
+    rb = model.geom_rbound[geoms]
+    near = np.zeros(len(pairs), dtype=bool)
+    for p in range(len(pairs)):
+        a, b, ga, gb = int(pairs[p, 0]), int(pairs[p, 1]), i1[p], i2[p]
+        d = xpos[ga] - xpos[gb]
+        gap = np.sqrt(np.einsum("ij,ij->i", d, d)) - (rb[ga] + rb[gb])  # (S+1,) lower bounds
+        maybe = np.flatnonzero(gap < within_m)
+        for s in maybe[np.argsort(gap[maybe])]:
+            data.geom_xpos[a], data.geom_xmat[a] = xpos[ga, s], xmat[ga, s]
+            data.geom_xpos[b], data.geom_xmat[b] = xpos[gb, s], xmat[gb, s]
+            if mujoco.mj_geomDistance(model, data, a, b, within_m, None) < within_m:
+                near[p] = True
+                break
     return [(int(a), int(b)) for a, b in pairs[near]]
 
 

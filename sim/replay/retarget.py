@@ -183,6 +183,7 @@ class Retargeter:
         self._pin_bodies = {k: _frame_body(self.model, rmap.targets[k].frame,
                                            rmap.targets[k].frame_type)
                             for k in self._lockable}  # fmt: skip
+        self._costs = (self._stage_costs(0), self._stage_costs(1))
         self._stats = _Stats()
 
     def _floor_limit(self) -> CollisionLimit | FloorLimit:
@@ -198,28 +199,33 @@ class Retargeter:
             collision_detection_distance=self.cfg.collision_detection_m,
         )
 
+    def _stage_costs(self, stage: int) -> list[tuple[int, mink.FrameTask, np.ndarray]]:
+        """(target index, -1 for the root; task; its ``(6,)`` costs) of every frame task
+        with a cost in ``stage``."""
+        specs = list(enumerate(zip(self.rmap.targets, self.tasks, strict=True)))
+        if self.floating:
+            specs.append((-1, (self.rmap.root, self.root_task)))
+        out = []
+        for k, (spec, task) in specs:
+            pc, oc = spec.position_cost[stage], spec.orientation_cost[stage]
+            if pc > 0 or oc > 0:
+                out.append((k, task, np.array([pc] * 3 + [oc] * 3, dtype=float)))
+        return out
+
     def _stage_tasks(self, stage: int, pinned: set[int]) -> list[mink.Task]:
         """Soft tasks of a stage; pinned targets are constraints instead and left out."""
         tasks: list[mink.Task] = [self.posture]
-        specs = [
-            (t, task)
-            for k, (t, task) in enumerate(zip(self.rmap.targets, self.tasks, strict=True))
-            if k not in pinned
-        ]
-        if self.floating:
-            specs.append((self.rmap.root, self.root_task))
-        for spec, task in specs:
-            pc, oc = spec.position_cost[stage], spec.orientation_cost[stage]
-            if pc > 0 or oc > 0:
-                task.set_position_cost(pc)
-                task.set_orientation_cost(oc)
+        for k, task, cost in self._costs[stage]:
+            if k not in pinned:
+                task.cost[:] = cost  # the tasks are shared by both stages
                 tasks.append(task)
         return tasks
 
-    def _set_targets(self, traj: TargetTrajectory, f: int) -> None:
+    def _set_targets(self, poses: np.ndarray, f: int) -> None:
+        """Targets of frame ``f`` from ``poses`` ``(F, K + 1, 7)`` (:func:`_target_poses`)."""
         for k, task in enumerate(self.tasks):
-            task.set_target(_se3(traj.rotations[f, k], traj.positions[f, k]))
-        self.root_task.set_target(_se3(traj.root_rotation[f], traj.root_position[f]))
+            task.set_target(mink.SE3(wxyz_xyz=poses[f, k]))
+        self.root_task.set_target(mink.SE3(wxyz_xyz=poses[f, -1]))
 
     def retarget(self, traj: TargetTrajectory, progress: bool = False) -> RetargetResult:
         """Joint configurations ``(F, nq)`` following ``traj``; ``progress`` shows a bar.
@@ -237,6 +243,7 @@ class Retargeter:
             q0[3:7] = mink.SO3.from_matrix(traj.root_rotation[0]).wxyz
         self.conf.update(q0)
         solved = ik_frames(traj.locked, traj.fps, self.cfg.ik_rate_hz)
+        poses = _target_poses(traj)
         out = np.empty((len(solved), self.model.nq))
         iters = (self.cfg.stage1_iterations, self.cfg.stage2_iterations)
         # per IK step, so that a clip frame's budget is max_stretch frame periods
@@ -247,7 +254,7 @@ class Retargeter:
                    leave=False)  # fmt: skip
         for i, f in enumerate(solved):
             dt = dt_frame * (f - solved[i - 1] if i else 1)
-            self._set_targets(traj, f)
+            self._set_targets(poses, f)
             locked = traj.locked[f]
             pinned &= {k for k in pinned if locked[k]}  # lifted off: free again
             self._hold(pinned)
@@ -343,7 +350,7 @@ class Retargeter:
     def _solve(self, iters: tuple[int, int], dt: float, speed: bool, pinned: set[int]) -> None:
         """Run both stages on the current targets, each until its steps stop moving."""
         for stage in (0, 1):
-            tasks = self._stage_tasks(stage, pinned)  # the tasks are shared: costs per stage
+            tasks = self._stage_tasks(stage, pinned)
             for _ in range(iters[stage]):
                 if self._step(tasks, dt, speed, pinned) < self.cfg.converged_rad:
                     break
@@ -416,5 +423,13 @@ _FIRST_FRAME_ITERATIONS = (20, 40)
 """IK steps of the first frame, which starts from home and may be far from it."""
 
 
-def _se3(rot: np.ndarray, pos: np.ndarray) -> mink.SE3:
-    return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rot), pos)
+def _target_poses(traj: TargetTrajectory) -> np.ndarray:
+    """Every target's and, last, the root's pose per frame as ``(F, K + 1, 7)`` ``wxyz_xyz``
+    (quaternions by :func:`mujoco.mju_mat2Quat`, as :meth:`mink.SO3.from_matrix`)."""
+    rot = np.concatenate([traj.rotations, traj.root_rotation[:, None]], axis=1)
+    pos = np.concatenate([traj.positions, traj.root_position[:, None]], axis=1)
+    out = np.empty((*pos.shape[:2], 7))
+    out[..., 4:] = pos
+    for f, k in np.ndindex(*pos.shape[:2]):
+        mujoco.mju_mat2Quat(out[f, k, :4], rot[f, k].ravel())
+    return out

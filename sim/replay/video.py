@@ -58,7 +58,8 @@ def write_video(
         raise SimulationError(msg) from exc
     cam = mujoco.MjvCamera()
     # legged: three-quarter view from the front right, so a bow or a step shows in profile
-    cam.distance, cam.azimuth, cam.elevation = (1.6, 235.0, -12.0) if floating else (1.1, 200.0, -15.0)
+    view = (1.6, 235.0, -12.0) if floating else (1.1, 200.0, -15.0)
+    cam.distance, cam.azimuth, cam.elevation = view
     opt = mujoco.MjvOption()
     data = mujoco.MjData(model)
     frames = []
