@@ -117,7 +117,9 @@ class QuadrupedExpertConfig:
     """Settings of :class:`QuadrupedExpert` (defaults measured on the shipped quadruped).
 
     Attributes:
-        gait: ``"trot"`` or ``"walk"`` (the walk so far only straight, up to 0.1 m/s).
+        gait: ``"trot"`` or ``"walk"`` (the walk up to 0.1 m/s and 0.3 rad/s; at 0.1 m/s
+            and 0.3 rad/s together it held 60 s from phase 0 but fell once at 11 s from
+            phase pi: the walk-slow style slows to 0.06 m/s in its sharpest turn).
         swing_s: Swing time of one foot [s].
         overlap_s: All-feet-down time between swings [s].
         swing_height_m: Foot lift at mid swing [m].
