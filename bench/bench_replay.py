@@ -45,6 +45,8 @@ KEYS = ("tracking_error_median_m", "tracking_error_max_m", "joint_limit_violatio
         "pin_releases", "qp_failures")  # fmt: skip
 DYNAMIC_KEYS = ("base", "upright", "base_tilt_max_deg", "base_tilt_from_reference_max_deg",
                 "dynamic_tracking_error_median_m", "dynamic_tracking_error_max_m",
+                "dynamic_tracking_error_base_frame_median_m",
+                "dynamic_tracking_error_base_frame_max_m",
                 "dynamic_joint_error_median_rad")  # fmt: skip
 
 

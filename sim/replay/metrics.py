@@ -23,8 +23,11 @@ from sim.robot import robot_info
 LIMIT_TOLERANCE_RAD = 1e-6
 
 
-def frame_positions(model: mujoco.MjModel, qpos: np.ndarray, rc: RetargetedClip) -> np.ndarray:
-    """World positions ``(F, K, 3)`` of the map's target frames for configurations ``qpos``."""
+def frame_positions(model: mujoco.MjModel, qpos: np.ndarray, rc: RetargetedClip,
+                    base_body: int | None = None) -> np.ndarray:  # fmt: skip
+    """Positions ``(F, K, 3)`` [m] of the map's target frames for configurations ``qpos``:
+    world axes, or in the frame of body ``base_body`` (its origin and axes in that same
+    configuration) when given."""
     data = mujoco.MjData(model)
     ts = rc.targets.targets
     out = np.empty((len(qpos), len(ts), 3))
@@ -33,6 +36,8 @@ def frame_positions(model: mujoco.MjModel, qpos: np.ndarray, rc: RetargetedClip)
         mujoco.mj_kinematics(model, data)
         for k, t in enumerate(ts):
             out[f, k] = getattr(data, t.frame_type)(t.frame).xpos
+        if base_body is not None:
+            out[f] = (out[f] - data.xpos[base_body]) @ data.xmat[base_body].reshape(3, 3)
     return out
 
 

@@ -3,7 +3,9 @@
 Kinematic playback is the configurations themselves, interpolated at the stretched times.
 Dynamic playback tracks the joint trajectory with the position actuators in physics
 (:class:`sim.env.Env`), from the first pose at rest, and says how far the robot's frames
-were from the kinematic ones. A legged robot's base is one of (``base``, said in the output):
+were from the kinematic ones, in the world and, so that a legged base drifting off the
+kinematic path does not dominate, each relative to its own base body. A legged robot's base
+is one of (``base``, said in the output):
 
 - ``free``: it stands on its own feet, and ``upright`` says whether its base's up axis stayed
   within 60 degrees of the kinematic replay's on every step (did not fall);
@@ -99,12 +101,14 @@ def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Ba
     except SimulationError as exc:
         measured = measured[:i]
         unstable = str(exc)
-    ref_pos = frame_positions(model, qpos[: len(measured)], rc)
-    got = frame_positions(model, measured, rc)
-    err = np.linalg.norm(got - ref_pos, axis=-1)
+    err = _frame_errors(model, qpos[: len(measured)], measured, rc)
+    err_base = _frame_errors(model, qpos[: len(measured)], measured, rc, base_id)
     out: dict[str, Any] = {
         "dynamic_tracking_error_median_m": float(np.median(err)) if err.size else None,
         "dynamic_tracking_error_max_m": float(err.max()) if err.size else None,
+        "dynamic_tracking_error_base_frame_median_m": (
+            float(np.median(err_base)) if err.size else None),
+        "dynamic_tracking_error_base_frame_max_m": float(err_base.max()) if err.size else None,
         "dynamic_joint_error_median_rad": float(np.median(np.abs(measured[:, env.qpos_adr]
                                                                  - q[: len(measured)]))),
         "dynamic_self_collision_steps": int(self_steps),
@@ -120,6 +124,16 @@ def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Ba
     if unstable:
         out["unstable"] = unstable
     return out
+
+
+def _frame_errors(model: mujoco.MjModel, ref: np.ndarray, got: np.ndarray, rc: RetargetedClip,
+                  base_body: int | None = None) -> np.ndarray:  # fmt: skip
+    """Distances ``(T, K)`` [m] of the map's frames in configurations ``got`` from the same
+    frames in ``ref``: in the world, or each relative to its own configuration's base body
+    (so that a base drifting from the reference path does not count)."""
+    a = frame_positions(model, ref, rc, base_body)
+    b = frame_positions(model, got, rc, base_body)
+    return np.linalg.norm(b - a, axis=-1)
 
 
 def _up_axes(model: mujoco.MjModel, qpos: np.ndarray, body: int) -> np.ndarray:

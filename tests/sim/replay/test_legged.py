@@ -152,6 +152,8 @@ def test_bandai_biped_clips_meet_the_targets(shared_mocap: Path, name: str) -> N
     if name == "bow":
         d = dynamic_metrics(rc, base="supported")
         assert d["base"] == "supported" and d["upright"]
+        for k in ("median", "max"):  # the frames relative to the base as well as in the world
+            assert np.isfinite(d[f"dynamic_tracking_error_base_frame_{k}_m"])
 
 
 @pytest.mark.parametrize(
