@@ -41,7 +41,7 @@ from sim.replay.collision import (
 )
 from sim.replay.maps import RetargetMap, check_robot
 from sim.replay.pins import PointPin, pin_pose_here, pose_pin
-from sim.replay.step import JointBox, Posture, solve_step
+from sim.replay.step import JointBox, Posture, Target, solve_step
 from sim.replay.targets import TargetTrajectory
 from sim.robot import actuated_joint_names, home_key_id
 
@@ -156,11 +156,11 @@ class Retargeter:
         self.conf = mink.Configuration(self.model)
         self.q_home = self.model.key_qpos[home_key_id(self.model)].copy()
         self.floating = bool(np.any(self.model.jnt_type == mujoco.mjtJoint.mjJNT_FREE))
-        self.tasks = [mink.FrameTask(t.frame, t.frame_type, position_cost=0.0,
-                                     orientation_cost=0.0, lm_damping=1e-2)
+        self.tasks = [Target(self.model, t.frame, t.frame_type, position_cost=0.0,
+                             orientation_cost=0.0, lm_damping=1e-2)
                       for t in rmap.targets]  # fmt: skip
-        self.root_task = mink.FrameTask(rmap.root.frame, "body", position_cost=0.0,
-                                        orientation_cost=0.0, lm_damping=1e-2)  # fmt: skip
+        self.root_task = Target(self.model, rmap.root.frame, "body", position_cost=0.0,
+                                orientation_cost=0.0, lm_damping=1e-2)  # fmt: skip
         self.posture = Posture(self.model, cost=rmap.posture_cost)
         self.posture.set_target(self.q_home)
         pairs = reachable_pairs(self.model, self_collision_pairs(self.model),
@@ -199,7 +199,7 @@ class Retargeter:
             collision_detection_distance=self.cfg.collision_detection_m,
         )
 
-    def _stage_costs(self, stage: int) -> list[tuple[int, mink.FrameTask, np.ndarray]]:
+    def _stage_costs(self, stage: int) -> list[tuple[int, Target, np.ndarray]]:
         """(target index, -1 for the root; task; its ``(6,)`` costs) of every frame task
         with a cost in ``stage``."""
         specs = list(enumerate(zip(self.rmap.targets, self.tasks, strict=True)))
@@ -217,7 +217,7 @@ class Retargeter:
         tasks: list[mink.Task] = [self.posture]
         for k, task, cost in self._costs[stage]:
             if k not in pinned:
-                task.cost[:] = cost  # the tasks are shared by both stages
+                task.set_costs(cost)  # the tasks are shared by both stages
                 tasks.append(task)
         return tasks
 

@@ -114,6 +114,61 @@ def objective(configuration: mink.Configuration, tasks: Sequence[mink.Task], dam
     return H, c
 
 
+_JAC = {"body": mujoco.mj_jacBody, "site": mujoco.mj_jacSite, "geom": mujoco.mj_jacGeom}
+_OBJ = {"body": mujoco.mjtObj.mjOBJ_BODY, "site": mujoco.mjtObj.mjOBJ_SITE,
+        "geom": mujoco.mjtObj.mjOBJ_GEOM}  # fmt: skip
+
+
+class Target(mink.FrameTask):
+    """:class:`mink.FrameTask` that, while its orientation cost is zero, is a plain position
+    task in world axes: error ``p - p*``, Jacobian the frame origin's translational one.
+
+    mink expresses a frame task's error as the body twist ``log(T_b^-1 T*)``, whose position
+    part is rotated into the frame and mixed with the orientation error even when that
+    costs nothing, so a frame that should only reach a point has its distance measured
+    through a rotation it is free to have; and the twist costs six rows and several SE(3)
+    operations per step where three rows of ``mj_jac`` suffice. Arguments as mink's, plus
+    the ``model`` the frame is looked up in.
+    """
+
+    def __init__(self, model: mujoco.MjModel, frame_name: str, frame_type: str,
+                 position_cost: float, orientation_cost: float, gain: float = 1.0,
+                 lm_damping: float = 0.0) -> None:  # fmt: skip
+        super().__init__(frame_name, frame_type, position_cost=position_cost,
+                         orientation_cost=orientation_cost, gain=gain,
+                         lm_damping=lm_damping)  # fmt: skip
+        self.frame_id = mujoco.mj_name2id(model, _OBJ[frame_type], frame_name)
+        self._jacp = np.zeros((3, model.nv))
+        self._pos = {"body": "xpos", "site": "site_xpos", "geom": "geom_xpos"}[frame_type]
+        self._jac = _JAC[frame_type]
+        self.set_costs(self.cost.copy())
+
+    def set_costs(self, cost: np.ndarray) -> None:
+        """Position and orientation costs at once, ``(6,)`` [1/m, 1/rad], >= 0 (unchecked,
+        for a cost switched on every frame)."""
+        self.cost[:] = cost
+        self._position_only = not cost[3:].any()
+
+    def set_position_cost(self, position_cost: object) -> None:
+        super().set_position_cost(position_cost)  # type: ignore[arg-type]
+        self._position_only = not self.cost[3:].any()
+
+    def set_orientation_cost(self, orientation_cost: object) -> None:
+        super().set_orientation_cost(orientation_cost)  # type: ignore[arg-type]
+        self._position_only = not self.cost[3:].any()
+
+    def compute_qp_residual(self, configuration: mink.Configuration
+                            ) -> tuple[np.ndarray, np.ndarray, float]:  # fmt: skip
+        target = self.transform_target_to_world
+        if not self._position_only or target is None:
+            return super().compute_qp_residual(configuration)
+        data = configuration.data
+        self._jac(configuration.model, data, self._jacp, None, self.frame_id)
+        w = self.cost[:3]
+        we = w * (self.gain * (target.translation() - getattr(data, self._pos)[self.frame_id]))
+        return w[:, None] * self._jacp, we, self.lm_damping * float(we @ we)
+
+
 class Posture(mink.PostureTask):
     """:class:`mink.PostureTask` whose Jacobian (the identity, free-joint columns 0) the
     objective adds as a diagonal instead of ``nv`` stacked rows; arguments as mink's."""

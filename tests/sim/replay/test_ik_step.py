@@ -18,7 +18,7 @@ from sim.replay.collision import (
     self_collision_pairs,
 )
 from sim.replay.retarget import servo_range_model
-from sim.replay.step import Posture, objective, solve_qp
+from sim.replay.step import Posture, Target, objective, solve_qp
 from sim.robot import home_key_id, load_model
 
 SHAPES = """
@@ -82,6 +82,37 @@ def test_posture_diagonal_matches_minks_stacked_rows() -> None:
             c_ref = -np.concatenate([r[1] for r in rows]) @ W
     np.testing.assert_allclose(H, H_ref, atol=1e-12)
     np.testing.assert_allclose(c, c_ref, atol=1e-12)
+
+
+def test_position_target_residual_is_world_error_with_its_finite_difference_jacobian() -> None:
+    model = load_model("quadruped")
+    conf = mink.Configuration(model, model.key_qpos[home_key_id(model)])
+    goal = np.array([0.3, 0.1, 0.05])
+    task = Target(model, "fl_foot", "site", position_cost=20.0, orientation_cost=0.0,
+                  gain=0.7, lm_damping=1e-2)  # fmt: skip
+    task.set_target(mink.SE3.from_translation(goal))
+    W, r, mu = task.compute_qp_residual(conf)
+    site = model.site("fl_foot").id
+    p0 = conf.data.site_xpos[site].copy()
+    np.testing.assert_allclose(r, 20.0 * 0.7 * (goal - p0), atol=1e-12)
+    assert mu == pytest.approx(1e-2 * float(r @ r))
+    eps = 1e-6
+    for j in range(model.nv):  # W / cost is d(site position)/dq, column by column
+        v = np.zeros(model.nv)
+        v[j] = eps
+        q = conf.q.copy()
+        mujoco.mj_integratePos(model, q, v, 1.0)
+        c = mink.Configuration(model, q)
+        np.testing.assert_allclose((c.data.site_xpos[site] - p0) / eps, W[:, j] / 20.0,
+                                   atol=1e-5)  # fmt: skip
+    task.set_costs(np.array([20.0, 20.0, 20.0, 1.0, 1.0, 1.0]))  # with orientation: mink's
+    ref = mink.FrameTask("fl_foot", "site", position_cost=20.0, orientation_cost=1.0, gain=0.7,
+                         lm_damping=1e-2)  # fmt: skip
+    ref.set_target(mink.SE3.from_translation(goal))
+    got, want = task.compute_qp_residual(conf), ref.compute_qp_residual(conf)
+    np.testing.assert_allclose(got[0], want[0], atol=1e-12)
+    np.testing.assert_allclose(got[1], want[1], atol=1e-12)
+    assert got[2] == pytest.approx(want[2])
 
 
 def test_lowest_points_of_every_shape_match_mujoco() -> None:
