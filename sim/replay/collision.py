@@ -287,20 +287,19 @@ def _sample_reach(model: mujoco.MjModel, pairs: np.ndarray, within_m: float, sam
     jnt = model.actuator_trnid[:, 0]
     adr = model.jnt_qposadr[jnt]
     lo, hi = model.jnt_range[jnt].T
+    qs = np.tile(model.key_qpos[home_key_id(model)], (samples + 1, 1))
+    qs[1:, adr] = rng.uniform(lo, hi, size=(samples, len(adr)))
+    xpos = np.empty((samples + 1, model.ngeom, 3))
+    xmat = np.empty((samples + 1, model.ngeom, 9))
+    for s in range(samples + 1):
+        data.qpos[:] = qs[s]
+        mujoco.mj_kinematics(model, data)
+        xpos[s] = data.geom_xpos
+        xmat[s] = data.geom_xmat
     geoms, inv = np.unique(pairs, return_inverse=True)
     i1, i2 = inv.reshape(-1, 2).T
-    xpos = np.empty((samples + 1, len(geoms), 3))
-    xmat = np.empty((samples + 1, len(geoms), 9))
-    data.qpos[:] = model.key_qpos[home_key_id(model)]
-    draws = rng.uniform(lo, hi, size=(samples, len(adr)))
-    for s in range(samples + 1):
-        if s:
-            data.qpos[adr] = draws[s - 1]
-        mujoco.mj_kinematics(model, data)
-        xpos[s] = data.geom_xpos[geoms]
-        xmat[s] = data.geom_xmat[geoms]
-    xpos = np.ascontiguousarray(xpos.transpose(1, 0, 2))  # (G, S+1, 3): per geom
-    xmat = np.ascontiguousarray(xmat.transpose(1, 0, 2))
+    xpos = np.ascontiguousarray(xpos[:, geoms].transpose(1, 0, 2))  # (G, S+1, 3): per geom
+    xmat = np.ascontiguousarray(xmat[:, geoms].transpose(1, 0, 2))
     rb = model.geom_rbound[geoms]
     near = np.zeros(len(pairs), dtype=bool)
     for p in range(len(pairs)):
