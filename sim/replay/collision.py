@@ -83,9 +83,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Indices of the pairs not held whose bounding spheres come within detection
         distance (the others cannot), for the exact distance."""
         xpos = data.geom_xpos
-        gap = xpos[self._g1] - xpos[self._g2]
-        near = np.einsum("ij,ij->i", gap, gap) <= self._reach2
-        return np.flatnonzero(near & self._open)
+        gap = xpos.take(self._g1, axis=0) - xpos.take(self._g2, axis=0)
+        sq = gap[:, 0] ** 2 + gap[:, 1] ** 2 + gap[:, 2] ** 2
+        return ((sq <= self._reach2) & self._open).nonzero()[0]
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
                                 ) -> mink.limits.Constraint:  # fmt: skip
@@ -155,7 +155,7 @@ class FloorLimit(mink.Limit):
         round_end = (t == mujoco.mjtGeom.mjGEOM_SPHERE) | (t == mujoco.mjtGeom.mjGEOM_CAPSULE)
         self._drop = np.select([round_end, box | tube], [size[:, 0], 0.0],
                                model.geom_rbound[self.geoms])  # fmt: skip
-        self._rbound = model.geom_rbound[self.geoms]
+        self._any_radial = bool(self._radial.any())
 
     @property
     def held_bodies(self) -> frozenset[int]:
@@ -172,43 +172,34 @@ class FloorLimit(mink.Limit):
                       ) -> np.ndarray:  # fmt: skip
         """World positions ``(G, 3)`` [m] of each geom's lowest point (``which``: indices
         into the limit's geoms, default all)."""
-        sel = slice(None) if which is None else which
-        geoms = self.geoms[sel]
-        rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
-        down = -np.sign(rot[:, 2, :]) * self._axial[sel]  # (G, 3), local
-        p = data.geom_xpos[geoms] + np.einsum("gij,gj->gi", rot, down)
-        p[:, 2] -= self._drop[sel]
-        radial = self._radial[sel]
-        if radial.any():
+        sel = np.arange(len(self.geoms)) if which is None else which
+        geoms = self.geoms.take(sel)
+        rot = data.geom_xmat.take(geoms, axis=0).reshape(-1, 3, 3)
+        down = -np.sign(rot[:, 2, :]) * self._axial.take(sel, axis=0)  # (G, 3), local
+        p = data.geom_xpos.take(geoms, axis=0) + np.matmul(rot, down[:, :, None])[:, :, 0]
+        p[:, 2] -= self._drop.take(sel)
+        if self._any_radial:
             axis = rot[:, :, 2]
             u = axis * axis[:, 2:3]
             u[:, 2] -= 1.0  # -(e_z - a_z a): horizontal, towards where the axis dips
             n = np.linalg.norm(u, axis=1, keepdims=True)
-            p += np.where(n > 1e-9, u / np.maximum(n, 1e-12), 0.0) * radial[:, None]
+            p += np.where(n > 1e-9, u / np.maximum(n, 1e-12), 0.0) * self._radial.take(sel)[:, None]
         return p
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
                                 ) -> mink.limits.Constraint:  # fmt: skip
         model, data = self.model, configuration.data
-        # a geom whose bounding sphere clears the detection height needs no exact point,
-        # and a held one is the pins' business
-        low = np.flatnonzero(
-            (data.geom_xpos[self.geoms, 2] - self._rbound < self.floor_z + self.detection_m)
-            & self._free
-        )
-        if not low.size:
-            return mink.limits.Constraint()
-        pts = self.lowest_points(data, low)
+        pts = self.lowest_points(data)
         z = pts[:, 2] - self.floor_z
-        near = np.flatnonzero(z < self.detection_m)
+        near = ((z < self.detection_m) & self._free).nonzero()[0]  # held: the pins' business
         if not near.size:
             return mink.limits.Constraint()
         G = np.empty((len(near), model.nv))
         jacp = self._jacp
-        for r, i in enumerate(near):
-            mujoco.mj_jac(model, data, jacp, None, pts[i], self._body[low[i]])
+        for r, i in enumerate(near.tolist()):
+            mujoco.mj_jac(model, data, jacp, None, pts[i], self._body[i])
             G[r] = -jacp[2]
-        return mink.limits.Constraint(G=G, h=self.gain * (z[near] - self.d_min))
+        return mink.limits.Constraint(G=G, h=self.gain * (z.take(near) - self.d_min))
 
 
 def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
