@@ -15,7 +15,9 @@ step (a frame may move each joint by at most ``speed * max_stretch / fps``;
 ``max_stretch`` is the most one frame can be slowed down), and the collision limits of
 :mod:`sim.replay.collision` (robot geom pairs that can meet, and the floor for a floating
 base). Stance feet are pinned by :mod:`sim.replay.pins`. A clip faster than ``ik_rate_hz``
-is solved on every n-th frame (and around every stance change) and interpolated between.
+is solved on every n-th frame (and around every stance change); a frame between starts from
+the interpolation of the two around it and takes ``between_iterations`` position steps, which
+put its stance feet back on their pins (joint-space interpolation moves them off).
 """
 
 from __future__ import annotations
@@ -59,9 +61,12 @@ class RetargetConfig:
         damping: Levenberg-Marquardt damping of the QP [-].
         collision_margin_m: Smallest distance kept between robot collision geoms [m].
         collision_detection_m: Distance under which a geom pair enters the QP [m].
-        ik_rate_hz: Clip frames solved per second [Hz]; those between are interpolated
-            (every frame of a clip recorded at this rate or slower, and every frame where
-            a stance lock begins or ends).
+        ik_rate_hz: Clip frames solved per second [Hz] (every frame of a clip recorded at
+            this rate or slower, and every frame where a stance lock begins or ends); those
+            between start from the interpolation of the two solved around them.
+        between_iterations: IK steps (position stage) of a frame between two solved ones,
+            from their interpolation, to put its stance feet back on their pins and its
+            targets in reach (0: the interpolation as it is).
         converged_rad: A stage stops early when its last step moved no joint by more [rad].
         touchdown_iterations: Extra IK steps (each one more step of time) to bring a foot
             that touches down onto its lock.
@@ -76,8 +81,10 @@ class RetargetConfig:
     collision_margin_m: float = param(0.005, "distance kept between robot geoms [m]", ge=0, le=0.1)
     collision_detection_m: float = param(0.025, "geom pairs nearer than this enter the IK [m]",
                                          gt=0, le=0.5)  # fmt: skip
-    ik_rate_hz: float = param(60.0, "IK solves per second of clip; frames between are "
-                              "interpolated", gt=0, le=1000)  # fmt: skip
+    ik_rate_hz: float = param(60.0, "IK solves per second of clip; frames between start "
+                              "from the interpolation", gt=0, le=1000)  # fmt: skip
+    between_iterations: int = param(1, "IK steps of a frame between two solved ones, from "
+                                    "their interpolation", ge=0, le=50)  # fmt: skip
     converged_rad: float = param(1e-4, "a stage stops when a step moves no joint more [rad]",
                                  gt=0, le=0.1)  # fmt: skip
     touchdown_iterations: int = param(20, "extra IK steps to land a foot on its stance lock",
@@ -250,6 +257,8 @@ class Retargeter:
         dt_frame = self.cfg.max_stretch / traj.fps / sum(iters)
         self._stats = _Stats()
         pinned: set[int] = set()
+        between_pins: set[int] = set()
+        between: dict[int, np.ndarray] = {}
         bar = tqdm(total=traj.n_frames, desc="retarget", unit="frame", disable=not progress,
                    leave=False)  # fmt: skip
         for i, f in enumerate(solved):
@@ -270,14 +279,39 @@ class Retargeter:
                 pinned.add(k)
             self._hold(pinned)
             out[i] = self.conf.q
+            if i and f - solved[i - 1] > 1 and self.cfg.between_iterations:
+                self._between(poses, solved[i - 1], f, out[i - 1], out[i], dt_frame,
+                              between_pins, between, pinned)  # fmt: skip
+            between_pins = set(pinned)
             bar.update(f + 1 - bar.n)
         bar.close()
         out = interpolate_qpos(self.model, solved, out, traj.n_frames)
+        for f, q in between.items():
+            out[f] = q
         st = self._stats
         if st.failures:
             log.warning("%d IK steps had no QP solution and were skipped", st.failures)
         return RetargetResult(qpos=out, fps=traj.fps, qp_failures=st.failures,
                               ik_steps=st.steps, pin_releases=st.releases)  # fmt: skip
+
+    def _between(self, poses: np.ndarray, a: int, b: int, q_a: np.ndarray, q_b: np.ndarray,
+                 dt: float, pins: set[int], out: dict[int, np.ndarray], pinned: set[int]
+                 ) -> None:  # fmt: skip
+        """Frames strictly between the solved frames ``a`` and ``b`` into ``out``: each from
+        the interpolation of ``q_a`` and ``q_b``, refined by ``between_iterations`` position
+        steps of ``dt`` under the stance pins ``pins`` it shares with ``a`` (no lock changes
+        in between, :func:`ik_frames`); then the solver is put back on frame ``b``
+        (``pinned``)."""
+        qs = interpolate_qpos(self.model, [0, b - a], np.stack([q_a, q_b]), b - a + 1)
+        self._hold(pins)
+        for f in range(a + 1, b):
+            self.conf.update(qs[f - a])
+            self._set_targets(poses, f)
+            self._solve((0, self.cfg.between_iterations), dt, True, pins)
+            out[f] = self.conf.q.copy()
+        self.conf.update(q_b)
+        self._set_targets(poses, b)
+        self._hold(pinned)
 
     def _land(self, traj: TargetTrajectory, f: int, landing: list[int], dt: float,
               pinned: set[int], first: bool) -> None:  # fmt: skip

@@ -174,3 +174,21 @@ def test_dog_walk_and_trot_keep_stance_feet_planted(
     assert m["joint_limit_violations"] == 0
     lo, hi = rc.model.actuator_ctrlrange.T
     assert np.all(rc.q >= lo - 1e-6) and np.all(rc.q <= hi + 1e-6)
+
+
+def test_frames_between_solved_ones_put_stance_feet_back_on_their_pins(shared_mocap: Path) -> None:
+    from robopfnn.motion.labelling import label_file
+    from sim.replay.retarget import RetargetConfig
+
+    clip = crop(label_file(shared_mocap / "dog" / "D1_007_KAN01_001.bvh"), 1.0, 3.0)
+    rmap = load_map(shipped_map_path("quadruped", "dog"))
+    model = replay_model("quadruped", rmap)
+    slide = {}
+    for steps in (0, 1):  # the 60 fps clip solved at 30 Hz: every other frame in between
+        cfg = RetargetConfig(ik_rate_hz=30.0, between_iterations=steps)
+        rc = retarget_clip(clip, "quadruped", model, rmap, joint_speeds("quadruped"), cfg)
+        m = kinematic_metrics(rc)
+        slide[steps] = m["foot_sliding_max_m_per_frame"]
+    assert m["self_collisions"] == 0 and m["joint_limit_violations"] == 0
+    assert slide[1] <= 0.01
+    assert slide[1] < 0.75 * slide[0]
