@@ -265,7 +265,15 @@ class ArmReachTask(Task[ArmObservation]):
     def scene(self, seed: int, *, start_noise_rad: float = 0.0) -> Scene:
         return scene_from_seed(self.robot, seed, SceneConfig(start_noise_rad=start_noise_rad))
 
-    def stage(self, scene: Scene, model: mujoco.MjModel | None = None) -> ArmStage:
+    def stage(
+        self,
+        scene: Scene,
+        model: mujoco.MjModel | None = None,
+        *,
+        style: str | None = None,
+        styled: bool = False,
+    ) -> ArmStage:
+        self.check_style(style, styled)
         return ArmStage(self, scene, model if model is not None else compile_scene(scene))
 
     def layouts(self, features: Any) -> tuple[Layout, Layout]:

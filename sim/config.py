@@ -42,12 +42,6 @@ class EpisodeSettings:
     stop_tolerance_m: float
 
 
-def _n_styles(robot: str) -> int:
-    from sim.legged.styles import robot_styles
-
-    return len(robot_styles(robot))
-
-
 def _task(robot: str) -> Any:
     """The task of ``robot`` (imported here: this module stays free of mujoco)."""
     from sim.task import task_for
@@ -230,9 +224,7 @@ class DatagenConfig:
 
     def style_names(self) -> tuple[str, ...]:
         """The styles episodes draw from (empty: unstyled)."""
-        from sim.legged.styles import parse_style_set
-
-        return parse_style_set(self.robot, self.styles) if self.styles else ()
+        return _task(self.robot).parse_styles(self.styles) if self.styles else ()
 
     def __post_init__(self) -> None:
         task = _task(self.robot)
@@ -247,7 +239,7 @@ class DatagenConfig:
         check_fields(self, "datagen config")
         if self.styles:
             self.style_names()  # unknown names stop here
-            n = _n_styles(self.robot)
+            n = len(task.styles())
             if getattr(self.features, "n_styles", n) != n:
                 object.__setattr__(self, "features", replace(self.features, n_styles=n))
         cores = os.cpu_count() or 1
@@ -307,11 +299,7 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, "evaluation config")
-        _task(self.robot)
-        if self.style is not None:
-            from sim.legged.styles import style_by_name
-
-            style_by_name(self.robot, self.style)
+        _task(self.robot).check_style(self.style)
 
     def rollout(self) -> RolloutConfig:
         """The episode settings: the task's, with this config's time limit and tolerance."""

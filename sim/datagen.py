@@ -35,9 +35,7 @@ from robopfnn.errors import ConfigError, RobopfnnError
 from sim.aggregation import strategy
 from sim.aggregation.base import EpisodeOutcome
 from sim.config import EVAL_SEED_BASE, DatagenConfig
-from sim.legged.styles import draw_style
-from sim.legged.task import stage_in_style
-from sim.task import task_for
+from sim.task import draw_style, task_for
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +58,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         scene = task.scene(seed, start_noise_rad=cfg.start_noise_rad)
         styles = cfg.style_names()
         style = draw_style(styles, seed) if styles else None
-        stage = stage_in_style(task, scene, style, styled=bool(styles))
+        stage = task.stage(scene, style=style, styled=bool(styles))
         rcfg = RolloutConfig(
             control_period_s=cfg.control_period_s,
             tolerance_m=cfg.tolerance_m,
@@ -102,7 +100,7 @@ def check_handover_model(cfg: DatagenConfig) -> None:
     task = task_for(cfg.robot)
     styles = cfg.style_names()
     scene = task.scene(cfg.seed)
-    stage = stage_in_style(task, scene, styles[0] if styles else None, styled=bool(styles))
+    stage = task.stage(scene, style=styles[0] if styles else None, styled=bool(styles))
     stage.pfnn(Path(cfg.handover_model))
 
 

@@ -27,7 +27,6 @@ from tqdm import tqdm
 
 from robopfnn.errors import RobopfnnError
 from sim.config import EvalConfig
-from sim.legged.task import stage_in_style
 from sim.rollout import run_episode
 from sim.task import task_for
 
@@ -142,7 +141,7 @@ def evaluate(
     rcfg = cfg.rollout()
     task = task_for(cfg.robot)
     # a legged style (evaluate --style) sets the expert's gait and the route's limits
-    stage0 = stage_in_style(task, task.scene(cfg.seed), cfg.style)
+    stage0 = task.stage(task.scene(cfg.seed), style=cfg.style)
     stage0.pfnn(model_path, cfg.mode)  # a bad file stops here
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -150,7 +149,7 @@ def evaluate(
     ex: list[dict[str, Any]] = []
     for seed in tqdm(range(cfg.seed, cfg.seed + cfg.episodes), desc="evaluate", unit="scene"):
         scene = task.scene(seed)
-        stage = stage_in_style(task, scene, cfg.style)
+        stage = task.stage(scene, style=cfg.style)
         for name, rows in (("expert", ex), ("pfnn", pf)):
             try:
                 pol: Any = (

@@ -184,8 +184,56 @@ class Task(ABC, Generic[ObsT]):
         """The scene of ``seed`` (the same for datagen, evaluation and ``rollout --seed``)."""
 
     @abstractmethod
-    def stage(self, scene: Scene, model: mujoco.MjModel | None = None) -> Stage[ObsT]:
-        """This task on ``scene`` (compiled here unless ``model`` is given)."""
+    def stage(
+        self,
+        scene: Scene,
+        model: mujoco.MjModel | None = None,
+        *,
+        style: str | None = None,
+        styled: bool = False,
+    ) -> Stage[ObsT]:
+        """This task on ``scene`` (compiled here unless ``model`` is given), in ``style``
+        (one of :meth:`styles`; None: the task's own behaviour), the PFNN input holding the
+        style's one-hot when ``styled`` (a task without styles refuses both,
+        :meth:`check_style`)."""
+
+    def styles(self) -> tuple[str, ...]:
+        """Names of the task's styles (a gait at a speed class, say), the default first;
+        empty for a task without styles."""
+        return ()
+
+    def check_style(self, style: str | None, styled: bool = False) -> None:
+        """Refuse a style this task does not have.
+
+        Raises:
+            ConfigError: ``style`` is not one of :meth:`styles`, or a style is asked of a
+                task without styles.
+        """
+        names = self.styles()
+        if (style is not None or styled) and not names:
+            raise ConfigError(f"the {self.robot}'s {self.name} task has no styles")
+        if style is not None and style not in names:
+            raise ConfigError(
+                f"unknown {self.robot} style {style!r}; known styles: {', '.join(names)}"
+            )
+
+    def parse_styles(self, text: str) -> tuple[str, ...]:
+        """Style names from ``"all"`` or a comma list (``"trot-normal,walk-slow"``).
+
+        Raises:
+            ConfigError: an unknown or repeated style, an empty list, or a task without styles.
+        """
+        if text.strip() == "all":
+            self.check_style(None, styled=True)
+            return self.styles()
+        names = [n.strip() for n in text.split(",") if n.strip()]
+        if not names:
+            raise ConfigError(f"empty style set {text!r}: give 'all' or a comma list of names")
+        for n in names:
+            self.check_style(n)
+        if len(set(names)) != len(names):
+            raise ConfigError(f"style set {text!r} names a style twice")
+        return tuple(names)
 
     @abstractmethod
     def layouts(self, features: Any) -> tuple[Layout, Layout]:
@@ -249,6 +297,13 @@ def task_for(robot: str) -> Task[Any]:
         known = ", ".join(sorted(_FACTORIES)) or "none"
         raise ConfigError(f"no task for robot {robot!r}; tasks exist for: {known}")
     return _FACTORIES[robot]()
+
+
+def draw_style(names: Sequence[str], seed: int) -> str:
+    """The style of episode ``seed``, uniform over ``names`` (its own stream, so the episode's
+    scene and action noise are those of an unstyled run)."""
+    rng = np.random.default_rng([seed, 2])
+    return str(names[int(rng.integers(len(names)))])
 
 
 def task_robots() -> tuple[str, ...]:

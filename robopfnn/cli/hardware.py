@@ -721,8 +721,9 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
     verdict = None
     if scene is not None:
         trace = getattr(getattr(source, "base_state", None), "trace", None)
+        q_trace: list[np.ndarray] = getattr(source, "q_trace", [])
         if trace:  # a legged robot: the joints and base the controller saw, every tick
-            rows = np.array(source.q_trace[: len(trace)])  # a failed IMU read ends one short
+            rows = np.array(q_trace[: len(trace)])  # a failed IMU read ends one short
             bases = np.array([np.r_[b.position, b.quat] for b in trace])
             summary["base_estimate"] = {"position": trace[-1].position.tolist(),
                                         "quat": trace[-1].quat.tolist()}

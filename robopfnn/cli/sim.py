@@ -208,16 +208,11 @@ def _rollout(args: argparse.Namespace) -> int:
     if args.model is not None and not args.expert:
         _check_model_file(args.model, args.robot)  # before any scene is built
     task = task_for(args.robot)
-    if args.style is not None:
-        from sim.legged.styles import style_by_name
-
-        style_by_name(args.robot, args.style)  # an unknown name stops before any scene
+    task.check_style(args.style)  # an unknown name stops before any scene
     given = {f: getattr(args, f) for f in ("max_time_s", "tolerance_m") if hasattr(args, f)}
     cfg = task.rollout_config(**given)
     scene = _rollout_scene(args, task)
-    from sim.legged.task import stage_in_style
-
-    stage = stage_in_style(task, scene, args.style)
+    stage = task.stage(scene, style=args.style)
     policy: Any = (
         stage.expert(cfg.settings()) if args.expert else stage.pfnn(args.model, args.runtime)
     )

@@ -14,7 +14,6 @@ route and future trajectory as a model without a style input.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -91,27 +90,6 @@ def style_by_name(robot: str, name: str) -> Style:
     raise ConfigError(f"unknown {robot} style {name!r}; known styles: {known}")
 
 
-def parse_style_set(robot: str, text: str) -> tuple[str, ...]:
-    """Style names from ``"all"`` or a comma list (``"trot-normal,walk-slow"``), each checked.
-
-    Raises:
-        ConfigError: an unknown style, a repeated one, or an empty list.
-    """
-    if text.strip() == "all":
-        names = [s.name for s in robot_styles(robot)]
-        if not names:
-            raise ConfigError(f"the {robot} has no styles")
-        return tuple(names)
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    if not names:
-        raise ConfigError(f"empty style set {text!r}: give 'all' or a comma list of names")
-    for n in names:
-        style_by_name(robot, n)
-    if len(set(names)) != len(names):
-        raise ConfigError(f"style set {text!r} names a style twice")
-    return tuple(names)
-
-
 def style_one_hot(robot: str, name: str, n_samples: int) -> np.ndarray:
     """The style weights of every trajectory sample, ``(n_samples, n_styles)``: 1 in the
     column of ``name``."""
@@ -126,10 +104,3 @@ def style_of_rows(X_style: np.ndarray, n_styles: int, sample: int) -> np.ndarray
     n_styles)``, read at trajectory sample ``sample``."""
     w = np.asarray(X_style).reshape(len(X_style), -1, n_styles)[:, sample]
     return np.asarray(np.argmax(w, axis=1))
-
-
-def draw_style(names: Sequence[str], seed: int) -> str:
-    """The style of episode ``seed``, uniform over ``names`` (its own stream, so the episode's
-    scene and action noise are those of an unstyled run)."""
-    rng = np.random.default_rng([seed, 2])
-    return str(names[int(rng.integers(len(names)))])

@@ -554,12 +554,16 @@ class LeggedWalkTask(Task[LeggedObservation]):
         style one-hot when ``styled``."""
         if not isinstance(scene, LeggedScene):
             raise ConfigError(f"the {self.robot}'s walk needs a legged scene, got {scene!r}")
+        self.check_style(style, styled)
         st = None if style is None else style_by_name(self.robot, style)
         if styled and st is None:
             st = robot_styles(self.robot)[0] if robot_styles(self.robot) else None
         return LeggedStage(
             self, scene, model if model is not None else compile_legged_scene(scene), st, styled
         )
+
+    def styles(self) -> tuple[str, ...]:
+        return tuple(st.name for st in robot_styles(self.robot))
 
     def layouts(self, features: Any) -> tuple[Layout, Layout]:
         cfg: LeggedFeatureConfig = features or self.features
@@ -594,22 +598,6 @@ class LeggedWalkTask(Task[LeggedObservation]):
 
     def datagen_defaults(self) -> dict[str, float]:
         return {**super().datagen_defaults(), "stop_tolerance_m": 0.10}
-
-
-def stage_in_style(
-    task: Task[Any], scene: Any, style: str | None, styled: bool = False
-) -> Stage[Any]:
-    """``task.stage(scene)``, in legged ``style`` (None: the task's own) with the style
-    one-hot in the input when ``styled``.
-
-    Raises:
-        ConfigError: a style for a task without styles.
-    """
-    if style is None and not styled:
-        return task.stage(scene)
-    if not isinstance(task, LeggedWalkTask):
-        raise ConfigError(f"the {task.robot}'s {task.name} task has no styles")
-    return task.stage(scene, style=style, styled=styled)
 
 
 register("quadruped", lambda: LeggedWalkTask("quadruped"))

@@ -295,8 +295,8 @@ def test_recover_lets_the_expert_drive_on_from_where_the_pfnn_stalled() -> None:
 
 def test_a_styled_legged_episode_walks_and_records_its_drawn_style() -> None:
     from sim.datagen import run_datagen_episode
-    from sim.legged.styles import draw_style, robot_styles
-    from sim.task import task_for
+    from sim.legged.styles import robot_styles
+    from sim.task import draw_style, task_for
 
     names = ("trot-slow", "walk-slow")
     cfg = DatagenConfig(robot="quadruped", episodes=1, styles=",".join(names))

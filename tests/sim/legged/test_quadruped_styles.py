@@ -9,14 +9,9 @@ import pytest
 
 from robopfnn.errors import ConfigError
 from sim.config import DatagenConfig, EvalConfig
-from sim.legged.styles import (
-    draw_style,
-    parse_style_set,
-    robot_styles,
-    style_by_name,
-    style_one_hot,
-)
+from sim.legged.styles import robot_styles, style_by_name, style_one_hot
 from sim.legged.task import LeggedWalkTask
+from sim.task import draw_style, task_for
 
 TASK = LeggedWalkTask("quadruped")
 NAMES = [s.name for s in robot_styles("quadruped")]
@@ -103,11 +98,15 @@ def test_bad_style_names_say_what_is_known() -> None:
     with pytest.raises(ConfigError, match="unknown quadruped style 'trot'"):
         DatagenConfig(robot="quadruped", styles="trot-normal,trot")
     with pytest.raises(ConfigError, match="names a style twice"):
-        parse_style_set("quadruped", "trot-slow,trot-slow")
+        TASK.parse_styles("trot-slow,trot-slow")
     with pytest.raises(ConfigError, match="empty style set"):
-        parse_style_set("quadruped", " , ")
-    with pytest.raises(ConfigError, match="the biped has no styles"):
+        TASK.parse_styles(" , ")
+    with pytest.raises(ConfigError, match="the biped's walk task has no styles"):
         EvalConfig(robot="biped", style="trot-normal")
+    with pytest.raises(ConfigError, match="the arm's reach task has no styles"):
+        task_for("arm").stage(task_for("arm").scene(1), style="trot-normal")
+    with pytest.raises(ConfigError, match="unknown quadruped style 'gallop'"):
+        TASK.stage(TASK.scene(3), style="gallop")
     with pytest.raises(ConfigError, match="unknown quadruped style 'fast'"):
         EvalConfig(robot="quadruped", style="fast")
     with pytest.raises(ConfigError, match="unknown quadruped style"):
