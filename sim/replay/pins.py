@@ -38,14 +38,14 @@ class PointPin(mink.Task):
         if self.frame_id < 0:
             raise KeyError(f"{frame_type} {frame!r}")
         self.frame_type = frame_type
+        self._xpos = {"body": "xpos", "site": "site_xpos", "geom": "geom_xpos"}[frame_type]
+        self._jac = _JAC[frame_type]
         self.point = np.zeros(3)
         self._jacp = np.zeros((3, model.nv))
 
     def position(self, configuration: mink.Configuration) -> np.ndarray:
         """World position ``(3,)`` [m] of the frame now."""
-        d = configuration.data
-        xpos = {"body": d.xpos, "site": d.site_xpos, "geom": d.geom_xpos}[self.frame_type]
-        return np.array(xpos[self.frame_id])
+        return np.array(getattr(configuration.data, self._xpos)[self.frame_id])
 
     def pin_here(self, configuration: mink.Configuration) -> None:
         """Pin the frame where it is now."""
@@ -57,8 +57,7 @@ class PointPin(mink.Task):
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         """Translational Jacobian ``(3, nv)`` of the frame's origin, world axes."""
-        _JAC[self.frame_type](configuration.model, configuration.data, self._jacp, None,
-                              self.frame_id)  # fmt: skip
+        self._jac(configuration.model, configuration.data, self._jacp, None, self.frame_id)
         return self._jacp
 
 

@@ -49,6 +49,8 @@ class JointBox:
         self.hi = np.where(limited, model.jnt_range[joints, 1], np.inf)
         self.speed = np.array([speeds.get(model.joint(j).name, np.inf) for j in joints])
         self.gain = gain
+        self._glo = gain * self.lo
+        self._ghi = gain * self.hi
         self._lb = np.full(self.nv, -_FAR)
         self._ub = np.full(self.nv, _FAR)
 
@@ -56,9 +58,9 @@ class JointBox:
                ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """``(lb, ub)`` ``(nv,)`` of the displacement from configuration ``q`` over a step of
         ``dt`` [s]; ``speed=False`` leaves the servo speeds out."""
-        qj = q[self.qadr]
-        lo = self.gain * (self.lo - qj)
-        hi = self.gain * (self.hi - qj)
+        qj = self.gain * q.take(self.qadr)
+        lo = self._glo - qj
+        hi = self._ghi - qj
         if speed:
             reach = self.speed * dt
             np.maximum(lo, -reach, out=lo)
@@ -175,20 +177,24 @@ class Posture(mink.PostureTask):
 
     def __init__(self, model: mujoco.MjModel, cost: float | np.ndarray, gain: float = 1.0,
                  lm_damping: float = 0.0) -> None:  # fmt: skip
-        super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
         free = [model.jnt_dofadr[j] + k for j in range(model.njnt)
                 if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE for k in range(6)]  # fmt: skip
         self.dof_mask = np.ones(model.nv)
         self.dof_mask[free] = 0.0
+        super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
+
+    def set_cost(self, cost: object) -> None:
+        super().set_cost(cost)  # type: ignore[arg-type]
+        self._w = self.cost * self.dof_mask  # (nv,) row weights, 0 on the free joints
+        self._w2 = self._w * self._w
 
     def residual_terms(self, configuration: mink.Configuration
                        ) -> tuple[np.ndarray, np.ndarray, float]:  # fmt: skip
         """With ``W = diag(w)`` and ``r = w (-gain e)``: ``(w^2, W^T r, lm_damping |r|^2)``,
         each ``(nv,)`` but the last."""
         e = self.compute_error(configuration)  # (nv,), 0 on the free joints
-        w = self.cost * self.dof_mask
-        r = w * (-self.gain * e)
-        return w * w, w * r, self.lm_damping * float(r @ r)
+        r = self._w * (-self.gain * e)
+        return self._w2, self._w * r, self.lm_damping * float(r @ r)
 
 
 def solve_step(
@@ -206,20 +212,18 @@ def solve_step(
         mink.NoSolutionFound: the QP is infeasible.
     """
     H, c = objective(configuration, tasks, damping)
-    G_list: list[np.ndarray] = []
-    h_list: list[np.ndarray] = []
+    rows: list[np.ndarray] = []
+    upper: list[np.ndarray] = []
     for limit in limits:
         ineq = limit.compute_qp_inequalities(configuration, dt)
         if ineq.G is not None and ineq.h is not None:
-            G_list.append(ineq.G)
-            h_list.append(ineq.h)
-    G = np.vstack(G_list) if G_list else None
-    h = np.concatenate(h_list) if h_list else None
-    A = b = None
-    if constraints:
-        A = np.vstack([t.compute_jacobian(configuration) for t in constraints])
-        b = np.concatenate([-t.gain * t.compute_error(configuration) for t in constraints])
-    x = solve_qp(H, c, G, h, A, b, box[0], box[1])
+            rows.append(ineq.G)
+            upper.append(ineq.h)
+    m_in = sum(len(u) for u in upper)
+    for t in constraints:
+        rows.append(t.compute_jacobian(configuration))
+        upper.append(-t.gain * t.compute_error(configuration))
+    x = _daqp(H, c, rows, upper, m_in, box[0], box[1])
     if x is None:
         raise mink.NoSolutionFound("daqp")
     return x / dt
@@ -231,20 +235,22 @@ def solve_qp(H: np.ndarray, c: np.ndarray, G: np.ndarray | None, h: np.ndarray |
     """``argmin 1/2 x^T H x + c^T x`` s.t. ``G x <= h``, ``A x = b``, ``lb <= x <= ub``
     by DAQP (called directly: the problem is small and built on every step, so a generic
     wrapper's checks and copies would cost as much as the solve); None when infeasible."""
+    rows = [M for M in (G, A) if M is not None]
+    upper = [v for v in (h, b) if v is not None]
+    return _daqp(H, c, rows, upper, 0 if G is None else len(G), lb, ub)
+
+
+def _daqp(H: np.ndarray, c: np.ndarray, rows: list[np.ndarray], upper: list[np.ndarray],
+          m_in: int, lb: np.ndarray, ub: np.ndarray) -> np.ndarray | None:  # fmt: skip
+    """DAQP on ``lb <= x <= ub`` and ``rows x <= upper``, the rows after the first ``m_in``
+    equalities."""
     nv = len(c)
-    m_in = 0 if G is None else len(G)
-    m_eq = 0 if A is None else len(A)
-    parts = [M for M in (G, A) if M is not None and len(M)]
-    rows = np.vstack(parts) if parts else np.zeros((0, nv))
-    upper = np.empty(nv + m_in + m_eq)
-    lower = np.full(nv + m_in + m_eq, -_FAR)
-    upper[:nv] = ub
-    lower[:nv] = lb
-    if m_in:
-        upper[nv : nv + m_in] = h
-    if m_eq:
-        upper[nv + m_in :] = b
-    sense = np.zeros(nv + m_in + m_eq, dtype=np.int32)
+    A = np.vstack(rows) if rows else np.zeros((0, nv))
+    m = nv + len(A)
+    bu = np.concatenate([ub, *upper]) if upper else ub
+    bl = np.full(m, -_FAR)
+    bl[:nv] = lb
+    sense = np.zeros(m, dtype=np.int32)
     sense[nv + m_in :] = _EQUALITY
-    x, _, exitflag, _ = daqp.solve(H, c, rows, upper, lower, sense)
+    x, _, exitflag, _ = daqp.solve(H, c, A, bu, bl, sense)
     return np.asarray(x) if exitflag > 0 else None
