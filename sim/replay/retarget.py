@@ -327,10 +327,14 @@ class Retargeter:
                 return
 
     def _hold(self, pinned: set[int]) -> None:
-        """Tell the collision limits which bodies the pins hold."""
+        """Tell the limits which bodies the pins hold: the floor limit every pinned body
+        (a pinned foot rests on the floor), the collision limit only those pinned in
+        their whole pose (a point pin leaves its body free to turn about the point, so two
+        point-pinned legs can still swing into each other)."""
         held = frozenset(self._pin_bodies[k] for k in pinned)
+        fixed = frozenset(self._pin_bodies[k] for k in pinned if k in self._pose_pins)
         for lim in self.limits:
-            lim.held_bodies = held
+            lim.held_bodies = held if isinstance(lim, FloorLimit) else fixed
 
     def _pin_here(self, k: int) -> None:
         pin = self._pins[k]

@@ -192,3 +192,15 @@ def test_frames_between_solved_ones_put_stance_feet_back_on_their_pins(shared_mo
     assert m["self_collisions"] == 0 and m["joint_limit_violations"] == 0
     assert slide[1] <= 0.01
     assert slide[1] < 0.75 * slide[0]
+
+
+def test_point_pinned_dog_legs_do_not_swing_into_each_other(shared_mocap: Path) -> None:
+    # the dog's hind paw lands where its front paw stands: both pinned, the legs still turn
+    # about the paws as the trunk moves, so their pair must stay in the collision limit
+    from robopfnn.motion.labelling import label_file
+
+    clip = crop(label_file(shared_mocap / "dog" / "D1_025_KAN01_001.bvh"), 2.0, 6.0)
+    rmap = load_map(shipped_map_path("quadruped", "dog"))
+    rc = retarget_clip(clip, "quadruped", replay_model("quadruped", rmap), rmap,
+                       joint_speeds("quadruped"))  # fmt: skip
+    assert kinematic_metrics(rc)["self_collisions"] == 0
