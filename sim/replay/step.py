@@ -245,12 +245,13 @@ def _daqp(H: np.ndarray, c: np.ndarray, rows: list[np.ndarray], upper: list[np.n
     """DAQP on ``lb <= x <= ub`` and ``rows x <= upper``, the rows after the first ``m_in``
     equalities."""
     nv = len(c)
-    A = np.vstack(rows) if rows else np.zeros((0, nv))
-    m = nv + len(A)
+    if len(rows) > 1:
+        A = np.concatenate(rows)
+    else:
+        A = rows[0] if rows else np.zeros((0, nv))
     bu = np.concatenate([ub, *upper]) if upper else ub
-    bl = np.full(m, -_FAR)
-    bl[:nv] = lb
-    sense = np.zeros(m, dtype=np.int32)
+    bl = np.concatenate([lb, np.full(len(A), -_FAR)])
+    sense = np.zeros(nv + len(A), dtype=np.int32)
     sense[nv + m_in :] = _EQUALITY
     x, _, exitflag, _ = daqp.solve(H, c, A, bu, bl, sense)
     return np.asarray(x) if exitflag > 0 else None
