@@ -64,6 +64,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         self._reach2 = self._reach**2
         self._held: frozenset[int] = frozenset()
         self._open = np.ones(len(pairs), dtype=bool)
+        self._b1 = self.model.geom_bodyid[self._g1]
+        self._b2 = self.model.geom_bodyid[self._g2]
 
     @property
     def held_bodies(self) -> frozenset[int]:
@@ -74,10 +76,10 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     def held_bodies(self, bodies: frozenset[int]) -> None:
         if bodies != self._held:
             self._held = frozenset(bodies)
-            held = np.array(sorted(self._held), dtype=int)
-            b1 = self.model.geom_bodyid[self._g1]
-            b2 = self.model.geom_bodyid[self._g2]
-            self._open = ~(np.isin(b1, held) & np.isin(b2, np.append(held, 0)))
+            held = _body_mask(self.model, self._held)
+            world_or_held = held.copy()
+            world_or_held[0] = True
+            self._open = ~(held[self._b1] & world_or_held[self._b2])
 
     def candidates(self, data: mujoco.MjData) -> np.ndarray:
         """Indices of the pairs not held whose bounding spheres come within detection
@@ -166,7 +168,7 @@ class FloorLimit(mink.Limit):
     def held_bodies(self, bodies: frozenset[int]) -> None:
         if bodies != self._held:
             self._held = frozenset(bodies)
-            self._free = ~np.isin(self.model.geom_bodyid[self.geoms], list(self._held))
+            self._free = ~_body_mask(self.model, self._held)[self._body]
 
     def lowest_points(self, data: mujoco.MjData, which: np.ndarray | None = None
                       ) -> np.ndarray:  # fmt: skip
@@ -200,6 +202,13 @@ class FloorLimit(mink.Limit):
             mujoco.mj_jac(model, data, jacp, None, pts[i], self._body[i])
             G[r] = -jacp[2]
         return mink.limits.Constraint(G=G, h=self.gain * (z.take(near) - self.d_min))
+
+
+def _body_mask(model: mujoco.MjModel, bodies: frozenset[int]) -> np.ndarray:
+    """``(nbody,)`` True on ``bodies``."""
+    mask = np.zeros(model.nbody, dtype=bool)
+    mask[list(bodies)] = True
+    return mask
 
 
 def self_collision_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
