@@ -360,7 +360,7 @@ class Retargeter:
                 self._stats.failures += 1
                 return 0.0
         self.conf.integrate_inplace(v, dt)
-        return float(np.max(np.abs(v))) * dt
+        return float(np.abs(v).max()) * dt
 
     def _step_fallback(self, tasks: list[mink.Task], dt: float,
                        box: tuple[np.ndarray, np.ndarray], cons: list[mink.Task]

@@ -49,8 +49,8 @@ class JointBox:
         self.hi = np.where(limited, model.jnt_range[joints, 1], np.inf)
         self.speed = np.array([speeds.get(model.joint(j).name, np.inf) for j in joints])
         self.gain = gain
-        self._glo = gain * self.lo
-        self._ghi = gain * self.hi
+        self._glo = np.maximum(gain * self.lo, -_FAR)
+        self._ghi = np.minimum(gain * self.hi, _FAR)
         self._lb = np.full(self.nv, -_FAR)
         self._ub = np.full(self.nv, _FAR)
 
@@ -69,8 +69,8 @@ class JointBox:
         np.minimum(lo, np.maximum(hi, 0.0), out=lo)
         lb = self._lb.copy()
         ub = self._ub.copy()
-        lb[self.dof] = np.maximum(lo, -_FAR)
-        ub[self.dof] = np.minimum(hi, _FAR)
+        lb[self.dof] = lo  # finite: the ranges are clipped to DAQP's "no bound"
+        ub[self.dof] = hi
         return lb, ub
 
 
