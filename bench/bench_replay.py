@@ -4,8 +4,10 @@ Needs ../shared/mocap. Arm: Bandai bye, byebye, guide (normal style); biped: Ban
 bow (normal style), the bow also in dynamic mode on a free and a supported base; quadruped:
 a dog walk and a dog trot stretch, also in dynamic mode (free base). One process, one core
 (``OMP_NUM_THREADS=1``), kinematic metrics unless ``mode`` says dynamic. ``x_realtime`` is
-clip seconds over retargeting CPU seconds (labelling excluded, the robot's collision-pair
-selection included: each robot's first clip runs in a fresh cache), best of ``--repeat``.
+clip seconds over retargeting CPU seconds (labelling excluded), best of ``--repeat`` runs;
+``x_realtime_cold`` the same over as many runs that each first empty the cache of collision
+pairs, so that they also select the robot's pairs (what a fresh process pays), alternated with
+the others so that both see the same load on a shared machine.
 
     python bench/bench_replay.py [--repeat 3]
 """
@@ -54,28 +56,41 @@ def _round(v: object) -> object:
     return round(v, 4) if isinstance(v, float) else v
 
 
+def _cpu_model() -> str:
+    """The CPU's model name (Linux), else what :mod:`platform` knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="timing runs per clip")
     args = parser.parse_args()
-    print(json.dumps({"machine": platform.processor() or platform.machine(),
-                      "cpus": os.cpu_count(), "omp_threads": os.environ.get("OMP_NUM_THREADS"),
+    print(json.dumps({"machine": _cpu_model(), "cpus": os.cpu_count(),
+                      "load_avg_1min": round(os.getloadavg()[0], 2),
+                      "omp_threads": os.environ.get("OMP_NUM_THREADS"),
                       "python": platform.python_version()}), flush=True)  # fmt: skip
     for robot, skeleton, rel, start, end, bases in CASES:
         clip = crop(label_file(MOCAP / rel), start, end)
         rmap = load_map(shipped_map_path(robot, skeleton))
         model = replay_model(robot, rmap)
-        took = []
-        for k in range(max(1, args.repeat)):
-            if k == 0:
-                collision._REACHABLE.clear()  # the first run pays for the pair selection
-            t0 = time.process_time()
-            rc = retarget_clip(clip, robot, model, rmap, joint_speeds(robot))
-            took.append(time.process_time() - t0)
+        took: dict[bool, list[float]] = {True: [], False: []}
+        for _ in range(max(1, args.repeat)):
+            for cold in (True, False):
+                if cold:
+                    collision._REACHABLE.clear()  # this run pays for the pair selection
+                t0 = time.process_time()
+                rc = retarget_clip(clip, robot, model, rmap, joint_speeds(robot))
+                took[cold].append(time.process_time() - t0)
         m = kinematic_metrics(rc)
         row = {"robot": robot, "clip": Path(rel).name, "seconds": round(clip.duration_s, 2),
-               "x_realtime": round(clip.duration_s / min(took), 1),
-               "x_realtime_cold": round(clip.duration_s / took[0], 1),
+               "x_realtime": round(clip.duration_s / min(took[False]), 1),
+               "x_realtime_cold": round(clip.duration_s / min(took[True]), 1),
                "mode": "kinematic"}  # fmt: skip
         row.update({k: _round(m[k]) for k in KEYS if k in m})
         print(json.dumps(row), flush=True)
@@ -84,6 +99,7 @@ def main() -> None:
             dyn: dict[str, object] = {"robot": robot, "clip": Path(rel).name, "mode": "dynamic"}
             dyn.update({k: _round(d[k]) for k in DYNAMIC_KEYS if k in d})
             print(json.dumps(dyn), flush=True)
+    print(json.dumps({"load_avg_1min": round(os.getloadavg()[0], 2)}), flush=True)
 
 
 if __name__ == "__main__":
