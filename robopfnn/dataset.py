@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from robopfnn import archive
-from robopfnn.errors import FileFormatError
+from robopfnn.errors import ConfigError, FileFormatError
 from robopfnn.layout import Layout
 
 FORMAT = "robopfnn-dataset"
@@ -81,6 +81,24 @@ class Dataset:
     def n(self) -> int:
         """Number of rows."""
         return len(self.X)
+
+    def every(self, k: int) -> Dataset:
+        """Every ``k``-th row (``k >= 1``), layouts, meta and episode ids kept: demonstrations
+        at a fast control rate hold neighbours that are nearly equal."""
+        if k < 1:
+            raise ConfigError(f"row stride must be >= 1, got {k}")
+        if k == 1:
+            return self
+        meta = {**self.meta, "row_stride": int(self.meta.get("row_stride", 1)) * k}
+        return Dataset(
+            self.X[::k],
+            self.Y[::k],
+            self.P[::k],
+            self.input_layout,
+            self.output_layout,
+            meta,
+            None if self.episode is None else self.episode[::k],
+        )
 
     def content_hash(self) -> str:
         """SHA-256 over arrays and layouts: identifies the data a model was trained on."""

@@ -55,6 +55,13 @@ def _register_datagen(sub: Any) -> None:
     p.add_argument(
         "--append", type=in_file(), help="dataset whose rows are prepended to the output"
     )
+    p.add_argument(
+        "--append-stride",
+        type=bounded(int, ge=1, le=1000),
+        default=1,
+        metavar="K",
+        help="with --append: keep every K-th of its rows (the new rows all) [1]",
+    )
     p.set_defaults(func=_datagen)
 
 
@@ -148,7 +155,9 @@ def _datagen(args: argparse.Namespace) -> int:
         handover_model=None if args.handover_model is None else str(args.handover_model),
         **arm,
     )
-    base = None if args.append is None else Dataset.load(args.append)
+    if args.append is None and args.append_stride != 1:
+        raise ConfigError("--append-stride thins the rows of --append: give --append too")
+    base = None if args.append is None else Dataset.load(args.append).every(args.append_stride)
     ds, outcomes = generate(cfg, args.output, append=base)
     ok = sum(o.ok for o in outcomes)
     print(

@@ -236,6 +236,7 @@ FLAGS: dict[str, dict[str, Num | PathArg]] = {
         "--handover-model": PathArg("in_file"), "--seed": SEED,
         "--episodes": Num(1, BIG, integer=True), "--workers": Num(1, 4 * CORES, integer=True),
         "--action-noise": Num(0, 1), "--expert-clearance": Num(0, None),
+        "--append-stride": Num(1, 1000, integer=True),
     },
     "evaluate": {
         "-o": PathArg("out_dir"), "--json": PathArg("out_file", ".json"),

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from robopfnn.dataset import Dataset
-from robopfnn.errors import FileFormatError
+from robopfnn.errors import ConfigError, FileFormatError
 from robopfnn.layout import Layout
 
 
@@ -66,3 +66,15 @@ def test_header_without_layout_is_named(tmp_path: Path) -> None:
     np.savez(path, X=np.zeros((1, 1)), Y=np.zeros((1, 1)), P=np.zeros(1), header=np.array(header))
     with pytest.raises(FileFormatError, match="dataset header lacks 'input_layout'"):
         Dataset.load(path)
+
+
+def test_every_kth_row_keeps_layouts_and_episodes() -> None:
+    ds = _ds(np.random.default_rng(1))
+    thin = ds.every(3)
+    np.testing.assert_array_equal(thin.X, ds.X[[0, 3, 6, 9]])
+    np.testing.assert_array_equal(thin.P, ds.P[[0, 3, 6, 9]])
+    assert thin.episode is not None and thin.episode.tolist() == [0, 0, 1, 1]
+    assert thin.input_layout == ds.input_layout and thin.meta["row_stride"] == 3
+    assert ds.every(1) is ds
+    with pytest.raises(ConfigError, match="row stride must be >= 1"):
+        ds.every(0)
