@@ -249,13 +249,19 @@ def reachable_pairs(
     model: mujoco.MjModel, pairs: list[tuple[int, int]], within_m: float,
     samples: int = REACH_SAMPLES, seed: int = 0,
 ) -> list[tuple[int, int]]:  # fmt: skip
-    """The ``pairs`` that come nearer than ``within_m`` [m] in some configuration.
+    """The ``pairs`` that can come nearer than ``within_m`` [m].
 
     Geoms of one leg or arm that sit side by side but cannot meet within the joint ranges
     (two servos two joints apart) are always near, so a collision limit would evaluate them
-    on every IK step for nothing. Each pair's smallest distance over the home pose and
-    ``samples`` configurations drawn uniformly within the joint ranges of the actuated
-    joints decides; the result is cached per model geometry.
+    on every IK step for nothing. For a pair along one chain of the kinematic tree (one body
+    an ancestor of the other) its smallest distance over the home pose and ``samples``
+    configurations drawn uniformly within the joint ranges of the actuated joints decides.
+    A pair on two branches (an arm and a leg, two legs) that no sample brings near is searched
+    for further: the few joints between geoms along one chain are well covered by the
+    samples, but two limbs meet only where both turn towards each other, which uniform
+    samples over all joints rarely draw, so Gauss-Newton steps on the pair's distance start
+    from the sample whose bounding spheres come nearest. The result is cached per model
+    geometry.
 
     Args:
         model: The robot, joint ranges as the IK sees them.
@@ -271,6 +277,20 @@ def reachable_pairs(
         _REACHABLE[key] = _sample_reach(model, np.array(pairs), within_m, samples,
                                         np.random.default_rng(seed))  # fmt: skip
     return list(_REACHABLE[key])
+
+
+def _on_one_chain(model: mujoco.MjModel, g1: int, g2: int) -> bool:
+    """Whether one geom's body is an ancestor of the other's."""
+    a, b = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
+
+    def ancestors(body: int) -> set[int]:
+        out = {body}
+        while body:
+            body = int(model.body_parentid[body])
+            out.add(body)
+        return out
+
+    return a in ancestors(b) or b in ancestors(a)
 
 
 def _sample_reach(model: mujoco.MjModel, pairs: np.ndarray, within_m: float, samples: int,
@@ -302,10 +322,12 @@ def _sample_reach(model: mujoco.MjModel, pairs: np.ndarray, within_m: float, sam
     xmat = np.ascontiguousarray(xmat[:, geoms].transpose(1, 0, 2))
     rb = model.geom_rbound[geoms]
     near = np.zeros(len(pairs), dtype=bool)
+    nearest = np.zeros(len(pairs), dtype=int)  # the sample whose spheres come nearest
     for p in range(len(pairs)):
         a, b, ga, gb = int(pairs[p, 0]), int(pairs[p, 1]), i1[p], i2[p]
         d = xpos[ga] - xpos[gb]
         gap = np.sqrt(np.einsum("ij,ij->i", d, d)) - (rb[ga] + rb[gb])  # (S+1,) lower bounds
+        nearest[p] = int(np.argmin(gap))
         maybe = np.flatnonzero(gap < within_m)
         for s in maybe[np.argsort(gap[maybe])]:
             data.geom_xpos[a], data.geom_xmat[a] = xpos[ga, s], xmat[ga, s]
@@ -313,7 +335,47 @@ def _sample_reach(model: mujoco.MjModel, pairs: np.ndarray, within_m: float, sam
             if mujoco.mj_geomDistance(model, data, a, b, within_m, None) < within_m:
                 near[p] = True
                 break
+    for p in np.flatnonzero(~near):  # two limbs meet where both turn to each other: search
+        if not _on_one_chain(model, int(pairs[p, 0]), int(pairs[p, 1])):
+            near[p] = _descend(model, data, qs[nearest[p]], pairs[p], within_m)
     return [(int(a), int(b)) for a, b in pairs[near]]
+
+
+def _descend(model: mujoco.MjModel, data: mujoco.MjData, q0: np.ndarray, pair: np.ndarray,
+             within_m: float, steps: int = 15, max_turn: float = 0.3) -> bool:  # fmt: skip
+    """Whether Gauss-Newton steps on the distance of ``pair`` over the actuated joints,
+    within their ranges and from ``q0``, bring it nearer than ``within_m`` [m] before they
+    stop gaining a millimetre a step."""
+    jnt = model.actuator_trnid[:, 0]
+    adr, dof = model.jnt_qposadr[jnt], model.jnt_dofadr[jnt]
+    lo, hi = model.jnt_range[jnt].T
+    a, b = int(pair[0]), int(pair[1])
+    fromto = np.zeros(6)
+    ja, jb = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    data.qpos[:] = q0
+    last = np.inf
+    for _ in range(steps):
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        dist = mujoco.mj_geomDistance(model, data, a, b, 10.0, fromto)
+        if dist < within_m:
+            return True
+        if dist > last - 1e-3:  # stalled: a local minimum, or the joint ranges in the way
+            return False
+        last = dist
+        n = fromto[3:] - fromto[:3]
+        if mujoco.mju_normalize3(n) < 1e-12:
+            return False
+        mujoco.mj_jac(model, data, ja, None, fromto[:3], model.geom_bodyid[a])
+        mujoco.mj_jac(model, data, jb, None, fromto[3:], model.geom_bodyid[b])
+        grad = (n @ (jb - ja))[dof]  # d dist / d q
+        g2 = float(grad @ grad)
+        if g2 < 1e-12:
+            return False
+        dq = -(dist - 0.5 * within_m) / g2 * grad
+        dq *= min(1.0, max_turn / float(np.abs(dq).max()))
+        data.qpos[adr] = np.clip(data.qpos[adr] + dq, lo, hi)
+    return False
 
 
 def _digest(model: mujoco.MjModel, pairs: list[tuple[int, int]], *extra: float) -> str:

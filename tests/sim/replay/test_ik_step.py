@@ -14,6 +14,7 @@ import qpsolvers
 from sim.replay.collision import (
     CollisionLimit,
     FloorLimit,
+    _on_one_chain,
     _sample_reach,
     self_collision_pairs,
 )
@@ -160,9 +161,45 @@ def test_pair_selection_matches_measuring_every_pair_in_every_sample() -> None:
         mujoco.mj_kinematics(model, data)
         for i, (a, b) in enumerate(pairs):
             near[i] |= mujoco.mj_geomDistance(model, data, a, b, within, None) < within
-    got = _sample_reach(model, pairs, within, samples, np.random.default_rng(0))
-    assert set(got) == {(int(a), int(b)) for a, b in pairs[near]}
+    got = set(_sample_reach(model, pairs, within, samples, np.random.default_rng(0)))
+    sampled = {(int(a), int(b)) for a, b in pairs[near]}
+    assert sampled <= got  # and the search adds pairs of two limbs only
+    assert all(not _on_one_chain(model, a, b) for a, b in got - sampled)
     assert 0 < len(got) < len(pairs)
+
+
+TWO_ARMS = """
+<mujoco>
+  <worldbody>
+    <body name="a" pos="-0.3 0 0">
+      <joint name="a" type="hinge" axis="0 0 1" range="-3.1 3.1"/>
+      <geom name="a" type="capsule" fromto="0 0 0 0.285 0 0" size="0.01"/>
+    </body>
+    <body name="b" pos="0.3 0 0">
+      <joint name="b" type="hinge" axis="0 0 1" range="-3.1 3.1"/>
+      <geom name="b" type="capsule" fromto="0 0 0 -0.285 0 0" size="0.01"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <position joint="a"/>
+    <position joint="b"/>
+  </actuator>
+  <keyframe>
+    <key name="home" qpos="3.0 -3.0"/>
+  </keyframe>
+</mujoco>
+"""
+
+
+def test_pair_of_two_limbs_that_meet_only_when_both_turn_to_each_other_is_kept() -> None:
+    # the tips come within 1.5 cm only with both joints within a few hundredths of a radian
+    # of 0: 40 uniform samples all but never draw that, the search from the nearest does
+    model = mujoco.MjModel.from_xml_string(TWO_ARMS)
+    pair = np.array([[model.geom("a").id, model.geom("b").id]])
+    assert not _on_one_chain(model, *map(int, pair[0]))
+    assert _sample_reach(model, pair, 0.015, 40, np.random.default_rng(0)) == [tuple(pair[0])]
+    far = mujoco.MjModel.from_xml_string(TWO_ARMS.replace("0.285 0 0", "0.2 0 0"))
+    assert _sample_reach(far, pair, 0.015, 40, np.random.default_rng(0)) == []
 
 
 def test_collision_rows_match_measuring_every_pair_and_skip_held_pairs() -> None:
