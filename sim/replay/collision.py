@@ -335,9 +335,9 @@ def _sample_reach(model: mujoco.MjModel, pairs: np.ndarray, within_m: float, sam
             if mujoco.mj_geomDistance(model, data, a, b, within_m, None) < within_m:
                 near[p] = True
                 break
-    for p in np.flatnonzero(~near):  # two limbs meet where both turn to each other: search
-        if not _on_one_chain(model, int(pairs[p, 0]), int(pairs[p, 1])):
-            near[p] = _descend(model, data, qs[nearest[p]], pairs[p], within_m)
+    for k in np.flatnonzero(~near).tolist():  # two limbs meet where both turn to each other
+        if not _on_one_chain(model, int(pairs[k, 0]), int(pairs[k, 1])):
+            near[k] = _descend(model, data, qs[nearest[k]], pairs[k], within_m)
     return [(int(a), int(b)) for a, b in pairs[near]]
 
 
