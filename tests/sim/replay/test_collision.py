@@ -39,10 +39,10 @@ def test_one_step_closes_at_most_gain_times_the_gap_whatever_dt(dt: float) -> No
     np.testing.assert_allclose(h, [0.85 * (0.3 - 0.005)], atol=1e-9)
     conf.update(np.array([0.0, -0.4]))  # overlapping by 0.1 m: pushed apart, not only held
     _, h_in = limit.compute_qp_inequalities(conf, dt)
-    assert h_in[0] == pytest.approx(0.85 * (-0.1 - 0.005))
+    assert h_in is not None and h_in[0] == pytest.approx(0.85 * (-0.1 - 0.005))
     limit.relaxed = True
     _, h_rel = limit.compute_qp_inequalities(conf, dt)
-    assert h_rel[0] > 0  # a relaxed step may stay where it is
+    assert h_rel is not None and h_rel[0] > 0  # a relaxed step may stay where it is
 
 
 def test_far_pairs_add_no_rows() -> None:

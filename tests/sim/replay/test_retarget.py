@@ -89,7 +89,8 @@ def test_unreachable_targets_never_exceed_the_servo_limits() -> None:
     model = load_model("arm")
     q = smooth_joint_path(model, 40, np.random.default_rng(3))
     clip = fk_clip(model, q)
-    doc = {**FK_MAP, "target": [{**t, "scale": 3.0} for t in FK_MAP["target"]]}
+    targets: list[dict[str, object]] = FK_MAP["target"]  # type: ignore[assignment]
+    doc = {**FK_MAP, "target": [{**t, "scale": 3.0} for t in targets]}
     rc = retarget_clip(clip, "arm", model, parse_map(doc, "far"), joint_speeds("arm"))
     lo, hi = model.actuator_ctrlrange.T
     assert np.all(rc.q >= lo - 1e-6) and np.all(rc.q <= hi + 1e-6)
