@@ -37,14 +37,25 @@ QUADRUPED_PINNED = {
 }
 
 
-@pytest.mark.parametrize("seed", sorted(QUADRUPED_PINNED))
-def test_shipped_quadruped_outcome_is_pinned(seed: int) -> None:
+BIPED_PINNED = {
+    # seed: (success, control steps, final error [m]) from the shipped biped model
+    1_000_004: (True, 1600, 0.14896),
+}
+
+
+@pytest.mark.parametrize(
+    ("robot", "seed"),
+    [("quadruped", s) for s in sorted(QUADRUPED_PINNED)]
+    + [("biped", s) for s in sorted(BIPED_PINNED)],
+)
+def test_shipped_legged_outcome_is_pinned(robot: str, seed: int) -> None:
     from sim.task import task_for
 
-    task = task_for("quadruped")
+    pinned = {"quadruped": QUADRUPED_PINNED, "biped": BIPED_PINNED}[robot]
+    task = task_for(robot)
     scene = task.scene(seed)
     stage = task.stage(scene)
     res = run_episode(scene, stage.pfnn(), task.rollout_config(), stage=stage)
     s = res.summary()
-    assert (s["success"], s["steps"], s["final_error_m"]) == QUADRUPED_PINNED[seed]
+    assert (s["success"], s["steps"], s["final_error_m"]) == pinned[seed]
     assert not s["fell"]
