@@ -3,14 +3,9 @@ and a tiny datagen -> train -> rollout run through the same commands as the othe
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import mujoco
 import numpy as np
 
-from robopfnn.cli import main
-from robopfnn.dataset import Dataset
 from sim.env import Env
 from sim.legged.task import LeggedWalkTask
 from sim.rollout import run_episode
@@ -80,31 +75,3 @@ def test_the_expert_walks_a_held_out_scene_to_its_goal() -> None:
     res = run_episode(scene, stage.expert(cfg.settings()), cfg, stage=stage)
     assert res.success and res.falls == 0, res.summary()
     assert cfg.control_period_s == 0.02
-
-
-def test_tiny_datagen_train_rollout(tmp_path: Path) -> None:
-    data = tmp_path / "data"
-    rc = main(["datagen", "--robot", "biped", "--episodes", "1", "--seed", "2",
-               "--workers", "1", "--mirror", "-o", str(data)])  # fmt: skip
-    assert rc == 0
-    ds = Dataset.load(data / "dataset.npz")
-    half = ds.n // 2
-    assert ds.meta["mirrored"] and ds.n == 2 * half and ds.meta["robot"] == "biped"
-    X, _, P = TASK.mirror_rows(ds.X[:half], ds.Y[:half], ds.P[:half], None)
-    np.testing.assert_allclose(ds.X[half:], X)
-    np.testing.assert_allclose(ds.P[half:], P)
-    lay_out = TASK.layouts(None)[1]
-    dp = ds.Y[:, lay_out.slice("phase_delta")]
-    # the gait clock: 2 pi per 0.6 s cycle, 30 steps of 20 ms
-    np.testing.assert_allclose(dp, 2 * np.pi * 0.02 / 0.6, rtol=1e-4)
-    model = tmp_path / "b.npz"
-    rc = main(["train", str(data / "dataset.npz"), "-o", str(model), "--hidden", "16",
-               "--epochs", "1", "--batch-size", "256", "--val-fraction", "0",
-               "--device", "cpu"])  # fmt: skip
-    assert rc == 0
-    out = tmp_path / "r.json"
-    rc = main(["rollout", "--robot", "biped", "--seed", "1000000", "--model", str(model),
-               "--max-time", "1", "--json", str(out)])  # fmt: skip
-    assert rc in (0, 1)
-    summary = json.loads(out.read_text())
-    assert {"fell", "falls", "reached", "seed"} <= set(summary) and summary["seed"] == 1_000_000

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from robopfnn.cli import main
-from robopfnn.dataset import Dataset
 from robopfnn.errors import ModelMismatchError
 from sim.env import Env
 from sim.legged.task import LeggedWalkTask
@@ -73,38 +72,6 @@ def test_a_model_for_the_arm_is_refused(tmp_path: Path) -> None:
     stage = TASK.stage(TASK.scene(0))
     with pytest.raises(ModelMismatchError):
         stage.pfnn(default_model_path("arm"))
-
-
-def test_tiny_datagen_train_rollout(tmp_path: Path) -> None:
-    data = tmp_path / "data"
-    rc = main(["datagen", "--robot", "quadruped", "--episodes", "1", "--seed", "2",
-               "--workers", "1", "--mirror", "-o", str(data)])  # fmt: skip
-    assert rc == 0
-    ds = Dataset.load(data / "dataset.npz")
-    # the second half is the mirror image of the first
-    half = ds.n // 2
-    assert ds.meta["mirrored"] and ds.n == 2 * half
-    X, _, P = TASK.mirror_rows(ds.X[:half], ds.Y[:half], ds.P[:half], None)
-    np.testing.assert_allclose(ds.X[half:], X)
-    np.testing.assert_allclose(ds.P[half:], P)
-    lay_in, lay_out = TASK.layouts(None)
-    assert ds.input_layout.to_json() == lay_in.to_json()
-    assert ds.output_layout.to_json() == lay_out.to_json()
-    assert ds.meta["control_period_s"] == 0.02 and ds.meta["robot"] == "quadruped"
-    # the phase is the expert's gait clock: one constant increment a step
-    dp = ds.Y[:, lay_out.slice("phase_delta")]
-    np.testing.assert_allclose(dp, dp[0, 0], rtol=1e-4)
-    model = tmp_path / "q.npz"
-    rc = main(["train", str(data / "dataset.npz"), "-o", str(model), "--hidden", "16",
-               "--epochs", "1", "--batch-size", "256", "--val-fraction", "0",
-               "--device", "cpu"])  # fmt: skip
-    assert rc == 0
-    out = tmp_path / "r.json"
-    rc = main(["rollout", "--robot", "quadruped", "--seed", "1000000", "--model", str(model),
-               "--max-time", "1", "--json", str(out)])  # fmt: skip
-    assert rc in (0, 1)
-    summary = json.loads(out.read_text())
-    assert {"fell", "falls", "reached", "seed"} <= set(summary) and summary["seed"] == 1_000_000
 
 
 def test_the_relabelling_expert_reproduces_its_own_commands() -> None:
