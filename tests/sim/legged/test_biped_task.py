@@ -6,7 +6,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from sim.env import Env
+from sim.env import Env, EnvConfig
 from sim.legged.task import LeggedWalkTask
 from sim.rollout import run_episode
 
@@ -75,3 +75,26 @@ def test_the_expert_walks_a_held_out_scene_to_its_goal() -> None:
     res = run_episode(scene, stage.expert(cfg.settings()), cfg, stage=stage)
     assert res.success and res.falls == 0, res.summary()
     assert cfg.control_period_s == 0.02
+
+
+def test_the_shipped_pfnn_rollout_is_deterministic() -> None:
+    """Two runs of the shipped biped PFNN on one scene give the same physics to the bit."""
+    scene = TASK.scene(1_000_002)
+    cfg = TASK.rollout_config()
+    runs = []
+    for _ in range(2):
+        stage = TASK.stage(scene)
+        env = Env(stage.model, EnvConfig(control_period_s=cfg.control_period_s))
+        env.reset(np.asarray(scene.q_start))
+        stage.begin(cfg.settings())
+        pol = stage.pfnn()
+        obs = stage.observe(env.data)
+        pol.reset(obs)
+        traj = []
+        for _ in range(100):
+            env.step(pol.act(obs))
+            obs = stage.observe(env.data)
+            traj.append(np.array(env.data.qpos))
+        runs.append(np.stack(traj))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not stage.judge(env.data, obs).fell
