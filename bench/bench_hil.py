@@ -21,57 +21,29 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
-CLI = [sys.executable, "-m", "robopfnn"]
+import hil_harness  # beside this script
+
 TIME_LIMIT_S = 10.0
 """The arm task's episode time limit (``RolloutConfig.max_time_s``), given to deploy too."""
 
 
 def _rollout(seed: int, out: Path) -> dict[str, Any]:
-    path = out / f"rollout_{seed}.json"
-    proc = subprocess.run([*CLI, "rollout", "--robot", "arm", "--seed", str(seed), "--json",
-                           str(path)], capture_output=True, text=True, timeout=300)
-    if not path.exists():
-        raise RuntimeError(f"rollout {seed} failed: {proc.stderr[-500:]}")
-    r = json.loads(path.read_text())
+    r = hil_harness.rollout("arm", seed, out)
     return {"success": bool(r["success"]), "reached": bool(r["reached"]),
             "time_s": r["time_s"], "final_error_m": r["final_error_m"],
             "min_clearance_m": r["min_clearance_m"], "collisions": r["collisions"]}
 
 
 def _deploy(seed: int, out: Path) -> dict[str, Any]:
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    rig = subprocess.Popen([*CLI, "mock-rig", "--robot", "arm", "--physics", "--scene-seed",
-                            str(seed)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                           text=True, env=env)
-    try:
-        assert rig.stdout is not None
-        pty = rig.stdout.readline().strip()
-        if not pty:
-            raise RuntimeError(f"mock-rig {seed} printed no port")
-        log = out / f"deploy_{seed}.csv"
-        t0 = time.monotonic()
-        proc = subprocess.run([*CLI, "deploy", "--robot", "arm", "--port", pty, "--scene-seed",
-                               str(seed), "--max-seconds", str(TIME_LIMIT_S), "--log", str(log)],
-                              capture_output=True, text=True, timeout=300, env=env)
-        wall = time.monotonic() - t0
-    finally:
-        rig.terminate()
-        rig.wait(timeout=30)
-    summary_path = log.with_suffix(".json")
-    if not summary_path.exists():
-        raise RuntimeError(f"deploy {seed} wrote no summary: {proc.stderr[-500:]}")
-    s = json.loads(summary_path.read_text())
+    s, rc, wall = hil_harness.deploy_on_rig(
+        "arm", seed, out, [], ["--max-seconds", str(TIME_LIMIT_S)], timeout_s=300
+    )
     v = s.get("goal_verdict") or {}
-    return {"success": proc.returncode == 0, "reason": s["reason"], "reached": s.get("reached"),
+    return {"success": rc == 0, "reason": s["reason"], "reached": s.get("reached"),
             "final_error_m": s.get("final_error_m"), "time_s": s["ticks"] * s["period_mean_s"],
             "min_clearance_m": v.get("min_clearance_m"),
             "obstacle_contact_ticks": v.get("obstacle_contact_ticks"), "ticks": s["ticks"],
@@ -106,8 +78,7 @@ def main() -> int:
         "deploy_successes_where_rollout_succeeds": kept,
         "rate": kept / len(both) if both else None,
         "deploy_successes": sum(x["deploy"]["success"] for x in rows),
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "processor": platform.processor()},
+        "machine": hil_harness.machine(),
         "per_scene": rows,
     }
     args.json.write_text(json.dumps(result, indent=1))

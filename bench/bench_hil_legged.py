@@ -24,63 +24,37 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
-CLI = [sys.executable, "-m", "robopfnn"]
+import hil_harness  # beside this script
+
 TOLERANCE_M = 0.15
 """The legged task's goal tolerance."""
 
 
 def _rollout(seed: int, out: Path) -> dict[str, Any]:
-    path = out / f"rollout_{seed}.json"
-    proc = subprocess.run([*CLI, "rollout", "--robot", "quadruped", "--seed", str(seed),
-                           "--json", str(path)], capture_output=True, text=True, timeout=300)
-    if not path.exists():
-        raise RuntimeError(f"rollout {seed} failed: {proc.stderr[-500:]}")
-    r = json.loads(path.read_text())
+    r = hil_harness.rollout("quadruped", seed, out)
     return {"success": bool(r["success"]), "time_s": r["time_s"], "steps": r["steps"],
             "final_error_m": r["final_error_m"], "fell": r["fell"], "goal": r["goal"]}
 
 
 def _deploy(seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, Any]:
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     truth = out / f"truth_{seed}.json"
-    rig = subprocess.Popen([*CLI, "mock-rig", "--robot", "quadruped", "--physics",
-                            "--scene-seed", str(seed), "--state-out", str(truth)],
-                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
-    try:
-        assert rig.stdout is not None
-        pty = rig.stdout.readline().strip()
-        if not pty:
-            raise RuntimeError(f"mock-rig {seed} printed no port")
-        log = out / f"deploy_{seed}.csv"
-        t0 = time.monotonic()
-        proc = subprocess.run([*CLI, "deploy", "--robot", "quadruped", "--port", pty,
-                               "--scene-seed", str(seed), "--max-step", str(max_step),
-                               "--max-seconds", f"{limit_s:.2f}", "--log", str(log)],
-                              capture_output=True, text=True, timeout=600, env=env)
-        wall = time.monotonic() - t0
-    finally:
-        rig.terminate()
-        rig.wait(timeout=30)
-    summary_path = log.with_suffix(".json")
-    if not summary_path.exists() or not truth.exists():
-        raise RuntimeError(f"deploy {seed} wrote no summary: {proc.stderr[-800:]}")
-    s = json.loads(summary_path.read_text())
+    s, rc, wall = hil_harness.deploy_on_rig(
+        "quadruped", seed, out, ["--state-out", str(truth)],
+        ["--max-step", str(max_step), "--max-seconds", f"{limit_s:.2f}"], timeout_s=600,
+    )
+    if not truth.exists():
+        raise RuntimeError(f"mock-rig {seed} wrote no trunk state")
     t = json.loads(truth.read_text())
     v = s.get("goal_verdict") or {}
     est = s["base_estimate"]["position"]
     true = t["base_position"]
     goal = v.get("goal", [math.nan, math.nan])
     true_error = math.dist(true[:2], goal[:2])
-    return {"success": proc.returncode == 0, "reason": s["reason"],
+    return {"success": rc == 0, "reason": s["reason"],
             "reached_estimated": s.get("reached"),
             "final_error_estimated_m": s.get("final_error_m"),
             "final_error_true_m": true_error, "reached_true": true_error < TOLERANCE_M,
@@ -130,8 +104,7 @@ def main() -> int:
         "deploy_truly_within_tolerance_where_rollout_succeeds": truly,
         "drift_m": {"median": drifts[len(drifts) // 2], "max": drifts[-1],
                     "mean": sum(drifts) / len(drifts)},
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "processor": platform.processor()},
+        "machine": hil_harness.machine(),
         "per_scene": rows,
     }
     args.json.write_text(json.dumps(result, indent=1))
