@@ -154,6 +154,10 @@ class Env:
         self.ctrl_lo: np.ndarray = model.actuator_ctrlrange[:, 0].copy()
         self.ctrl_hi: np.ndarray = model.actuator_ctrlrange[:, 1].copy()
         self.ctrl_limited: np.ndarray = model.actuator_ctrllimited.astype(bool).copy()
+        # one clip does both: unlimited actuators get an infinite range
+        self._clip_lo = np.where(self.ctrl_limited, self.ctrl_lo, -np.inf)
+        self._clip_hi = np.where(self.ctrl_limited, self.ctrl_hi, np.inf)
+        self._bad_warnings = np.array([w for w, _ in _BAD_STATE_WARNINGS], dtype=int)
 
     @property
     def control_period_s(self) -> float:
@@ -182,14 +186,14 @@ class Env:
         return self.state()
 
     def _clip(self, q_target: np.ndarray) -> np.ndarray:
-        return np.where(self.ctrl_limited, np.clip(q_target, self.ctrl_lo, self.ctrl_hi), q_target)
+        return np.asarray(np.clip(q_target, self._clip_lo, self._clip_hi))
 
     def state(self) -> State:
         """Measured joint state now."""
         return State(
             t=float(self.data.time),
-            q=self.data.qpos[self.qpos_adr].copy(),
-            dq=self.data.qvel[self.dof_adr].copy(),
+            q=self.data.qpos[self.qpos_adr],
+            dq=self.data.qvel[self.dof_adr],
         )
 
     def step(self, q_target: np.ndarray) -> State:
@@ -206,28 +210,30 @@ class Env:
             raise SimulationError(
                 f"joint targets have shape {q_target.shape}, expected ({self.n},)"
             )
-        if not np.all(np.isfinite(q_target)):
+        if not np.isfinite(q_target).all():
             raise SimulationError(f"joint targets hold NaN or inf: {q_target}")
         self.data.ctrl[:] = self._clip(q_target)
-        for _ in range(self.n_substeps):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, self.n_substeps)
         self._check_stable()
         return self.state()
 
     def _check_stable(self) -> None:
         d = self.data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise SimulationError(f"simulation became non-finite at t = {d.time:.3f} s")
-        vmax = float(np.max(np.abs(d.qvel))) if d.qvel.size else 0.0
+        vmax = float(np.abs(d.qvel).max()) if d.qvel.size else 0.0
+        # a non-finite entry makes the sum non-finite: one reduction per step on the way
+        if not (math.isfinite(float(d.qpos.sum())) and math.isfinite(vmax)):
+            if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+                raise SimulationError(f"simulation became non-finite at t = {d.time:.3f} s")
         if vmax > self.config.max_joint_speed:
             raise SimulationError(
                 f"simulation exploded at t = {d.time:.3f} s: joint speed {vmax:.1f} exceeds "
                 f"{self.config.max_joint_speed}"
             )
-        for w, what in _BAD_STATE_WARNINGS:
-            if d.warning[w].number > 0:
-                # MuJoCo resets the state itself on these, so a finite state is no proof
-                raise SimulationError(f"simulation became unstable (MuJoCo reported {what})")
+        if d.warning.number[self._bad_warnings].any():
+            for w, what in _BAD_STATE_WARNINGS:
+                if d.warning[w].number > 0:
+                    # MuJoCo resets the state itself on these, so a finite state is no proof
+                    raise SimulationError(f"simulation became unstable (MuJoCo reported {what})")
 
     def contacts(self) -> ContactCounts:
         """Classified contacts of the robot in the current state."""

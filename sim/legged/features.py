@@ -23,6 +23,7 @@ Every function here reads ``data`` after kinematics (``mj_forward`` or a step).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -32,6 +33,7 @@ import numpy as np
 from robopfnn.errors import ConfigError
 from robopfnn.layout import Layout
 from sim import robot as robotlib
+from sim.legged import kernels
 from sim.legged.route import FloorRoute
 
 _UP = np.array([0.0, 0.0, 1.0])
@@ -151,6 +153,9 @@ class LeggedFeatureSpec:
         floor_geoms: Colliding world geoms outside the obstacle group (floor, terrain).
         height_groups: Geom-group mask of the height rays (floor and obstacles).
         fan_groups: Geom-group mask of the fan (obstacles).
+        height_prims: The static surfaces of the height rays (:class:`HeightPrims`), or None.
+        foot_slot: Per geom, its index in ``foot_geoms`` or ``-1`` ``(ngeom,)``.
+        is_floor: Per geom, whether it is in ``floor_geoms`` ``(ngeom,)``.
     """
 
     base_body: int
@@ -161,6 +166,8 @@ class LeggedFeatureSpec:
     height_groups: np.ndarray
     fan_groups: np.ndarray
     height_prims: HeightPrims | None = None
+    foot_slot: np.ndarray | None = None
+    is_floor: np.ndarray | None = None
 
     @property
     def n_joints(self) -> int:
@@ -262,6 +269,10 @@ def legged_feature_spec(model: mujoco.MjModel, info: robotlib.RobotInfo) -> Legg
     floor = np.flatnonzero(
         colliding & (model.geom_bodyid == 0) & (model.geom_group != robotlib.OBSTACLE_GROUP)
     )
+    slot = np.full(model.ngeom, -1, np.int64)
+    slot[feet] = np.arange(len(feet))
+    is_floor = np.zeros(model.ngeom, np.bool_)
+    is_floor[floor] = True
     heights = np.zeros(6, np.uint8)
     heights[[robotlib.FLOOR_GROUP, robotlib.OBSTACLE_GROUP]] = 1
     fan = np.zeros(6, np.uint8)
@@ -275,6 +286,8 @@ def legged_feature_spec(model: mujoco.MjModel, info: robotlib.RobotInfo) -> Legg
         height_groups=heights,
         height_prims=HeightPrims.of(model, heights),
         fan_groups=fan,
+        foot_slot=slot,
+        is_floor=is_floor,
     )
 
 
@@ -326,6 +339,10 @@ def root_velocity(
 def foot_contacts(data: mujoco.MjData, spec: LeggedFeatureSpec) -> np.ndarray:
     """``(n_feet,)`` 1.0 where a foot touches the floor or terrain, else 0.0."""
     out = np.zeros(len(spec.foot_geoms))
+    if kernels.AVAILABLE and spec.foot_slot is not None and spec.is_floor is not None:
+        con = data.contact
+        kernels.foot_touch(con.geom1, con.geom2, con.dist, spec.foot_slot, spec.is_floor, out)
+        return out
     index = {g: i for i, g in enumerate(spec.foot_geoms)}
     for i in range(data.ncon):
         c = data.contact[i]
@@ -379,6 +396,15 @@ class BaseHistory:
         steps = np.minimum(np.rint(np.asarray(t) / self.dt).astype(int), len(self) - 1)
         return self._buf[(self._count - 1 - steps) % self.capacity]
 
+    def root_samples(self, t: np.ndarray, pose: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`ago` in the root frame of ``pose`` (:func:`to_root`), compiled, into ``out``
+        ``(k, 4)``."""
+        if self._count == 0:
+            raise ConfigError("base history is empty: push a pose first")
+        kernels.past_samples(
+            self._buf, self._count, self.dt, np.asarray(t, dtype=float), pose, out
+        )
+
 
 def to_root(world_xy: np.ndarray, world_yaw: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """World ground points ``(k, 2)`` and headings ``(k,)`` as ``(forward, left, dir_f,
@@ -404,9 +430,12 @@ def trajectory_samples(
     rows of ``(forward, left, dir_forward, dir_left)`` [m, m, -, -], oldest first: the past
     from ``history``, now (``(0, 0, 1, 0)``), the future along ``route``."""
     t_past = cfg.sample_dt * np.arange(cfg.n_past, 0, -1)
-    past = history.ago(t_past)
     out = np.empty((cfg.n_samples, 4))
-    out[: cfg.n_past] = to_root(past[:, :2], past[:, 2], pose)
+    if kernels.AVAILABLE:
+        history.root_samples(t_past, pose, out[: cfg.n_past])
+    else:
+        past = history.ago(t_past)
+        out[: cfg.n_past] = to_root(past[:, :2], past[:, 2], pose)
     out[cfg.n_past] = (0.0, 0.0, 1.0, 0.0)
     yaw_limit = route.cfg.max_yaw_rate if cfg.max_yaw_rate is None else cfg.max_yaw_rate
     pts, dirs = route.future(pose, cfg.n_future, cfg.sample_dt, cfg.nominal_speed, yaw_limit)
@@ -433,16 +462,24 @@ def terrain_heights(
         samples: ``(n, 4)`` from :func:`trajectory_samples` (root frame).
         pose: Base pose ``(x, y, yaw)`` the samples are relative to.
     """
+    z0 = float(data.xpos[spec.base_body][2]) + cfg.probe_m
+    prims = spec.height_prims
+    if prims is not None and kernels.AVAILABLE:
+        out = np.empty((len(samples), 3))
+        if kernels.sample_heights(
+            np.ascontiguousarray(samples), np.asarray(pose, dtype=float), cfg.side_m, z0,
+            cfg.probe_m, cfg.drop_m, prims.plane_z, prims.box_pos, prims.box_rot,
+            prims.box_half, prims.cyl_pos, prims.cyl_radius, prims.cyl_half, out,
+        ):  # fmt: skip
+            return out
     c, s = math.cos(pose[2]), math.sin(pose[2])
     rot = np.array([[c, -s], [s, c]])
     centre = samples[:, :2] @ rot.T + pose[:2]  # (n, 2) world
     left = samples[:, 2:] @ rot.T @ np.array([[0.0, 1.0], [-1.0, 0.0]])  # facing rotated +90
-    base_z = float(data.xpos[spec.base_body][2])
-    z0 = base_z + cfg.probe_m
-    if spec.height_prims is not None:
+    if prims is not None and not kernels.AVAILABLE:
         sides = np.array([-cfg.side_m, 0.0, cfg.side_m])
         pts = centre[:, None, :] + sides[None, :, None] * left[:, None, :]  # (n, 3, 2)
-        top = spec.height_prims.tops(pts.reshape(-1, 2), z0)
+        top = prims.tops(pts.reshape(-1, 2), z0)
         if top is not None:
             hit = np.isfinite(top) & (z0 - top <= _RAY_MAX)
             # as from mj_ray: the probe height less the distance down to the hit
@@ -469,16 +506,31 @@ def obstacle_fan(
 ) -> np.ndarray:
     """Distances [m] along horizontal rays from the base at the fan's angles about the base
     yaw (roll and pitch ignored), ``(fan_rays,)``; misses read ``fan_range_m``."""
-    ang = pose[2] + cfg.fan_angles()
-    n = len(ang)
-    vec = np.stack([np.cos(ang), np.sin(ang), np.zeros(n)], 1).ravel()
+    n = cfg.fan_rays
     dist = np.zeros(n)
     geomid = np.zeros(n, np.int32)
     pnt = np.array(data.xpos[spec.base_body], dtype=float)
+    if kernels.AVAILABLE:
+        vec = np.empty(3 * n)
+        kernels.fan_directions(float(pose[2]), _fan_angles(cfg), vec)
+    else:
+        ang = pose[2] + _fan_angles(cfg)
+        vec = np.stack([np.cos(ang), np.sin(ang), np.zeros(n)], 1).ravel()
     mujoco.mj_multiRay(
         model, data, pnt, vec, spec.fan_groups, 1, -1, geomid, dist, None, n, cfg.fan_range_m
     )
+    if kernels.AVAILABLE:
+        kernels.fan_ranges(dist, cfg.fan_range_m)
+        return dist
     return np.asarray(np.where((dist < 0) | (dist > cfg.fan_range_m), cfg.fan_range_m, dist))
+
+
+@functools.cache
+def _fan_angles(cfg: LeggedFeatureConfig) -> np.ndarray:
+    """:meth:`LeggedFeatureConfig.fan_angles`, once per configuration (read only)."""
+    out = cfg.fan_angles()
+    out.flags.writeable = False
+    return out
 
 
 # --- the whole input ------------------------------------------------------------------

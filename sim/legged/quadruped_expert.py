@@ -58,25 +58,46 @@ class LeggedState:
     lin_vel: np.ndarray
 
 
-def measure(model: mujoco.MjModel, data: mujoco.MjData, base_body: str = "trunk") -> LeggedState:
-    """The :class:`LeggedState` of a simulated floating-base robot (its free joint and actuators).
+class StateReader:
+    """Reads the :class:`LeggedState` of a simulated floating-base robot (its free joint and
+    actuators), with the addresses resolved once per compiled model.
 
     Raises:
         ConfigError: the base body has no free joint.
     """
-    body = model.body(base_body)
-    jnt = int(model.body_jntadr[body.id])
-    if jnt < 0 or model.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
-        raise ConfigError(f"body {base_body!r} has no free joint")
-    qa, va = int(model.jnt_qposadr[jnt]), int(model.jnt_dofadr[jnt])
-    act = model.actuator_trnid[:, 0]
-    return LeggedState(
-        q=data.qpos[model.jnt_qposadr[act]].copy(),
-        dq=data.qvel[model.jnt_dofadr[act]].copy(),
-        quat=data.qpos[qa + 3 : qa + 7].copy(),
-        gyro=data.qvel[va + 3 : va + 6].copy(),  # free joint: angular velocity in the body frame
-        lin_vel=data.qvel[va : va + 3].copy(),  # free joint: linear velocity in the world frame
-    )
+
+    def __init__(self, model: mujoco.MjModel, base_body: str = "trunk") -> None:
+        body = model.body(base_body)
+        jnt = int(model.body_jntadr[body.id])
+        if jnt < 0 or model.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ConfigError(f"body {base_body!r} has no free joint")
+        qa, va = int(model.jnt_qposadr[jnt]), int(model.jnt_dofadr[jnt])
+        act = model.actuator_trnid[:, 0]
+        self._q = np.asarray(model.jnt_qposadr[act])
+        self._dq = np.asarray(model.jnt_dofadr[act])
+        self._quat = slice(qa + 3, qa + 7)
+        self._gyro = slice(va + 3, va + 6)  # free joint: angular velocity in the body frame
+        self._lin = slice(va, va + 3)  # free joint: linear velocity in the world frame
+
+    def __call__(self, data: mujoco.MjData) -> LeggedState:
+        qpos, qvel = data.qpos, data.qvel
+        return LeggedState(
+            q=qpos[self._q],
+            dq=qvel[self._dq],
+            quat=qpos[self._quat].copy(),
+            gyro=qvel[self._gyro].copy(),
+            lin_vel=qvel[self._lin].copy(),
+        )
+
+
+def measure(model: mujoco.MjModel, data: mujoco.MjData, base_body: str = "trunk") -> LeggedState:
+    """The :class:`LeggedState` of a simulated floating-base robot now (:class:`StateReader`,
+    resolved for this one call).
+
+    Raises:
+        ConfigError: the base body has no free joint.
+    """
+    return StateReader(model, base_body)(data)
 
 
 def quat_to_rpy(quat: np.ndarray) -> tuple[float, float, float]:

@@ -30,6 +30,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from robopfnn.errors import ConfigError
 from sim import robot as robotlib
+from sim.legged import kernels
 from sim.scenes import Obstacle, Scene
 
 _EPS = 1e-7  # [m] polygons are shrunk by this for the "enters the interior" tests
@@ -285,6 +286,16 @@ class FloorRoute:
         self._flat = self._normal.reshape(P * H, 2).T  # (2, P*H)
         self._flat_off = self._offset.reshape(P * H)
         self._ends_n = self._ends @ self._flat  # (R+1, P*H): ends . normals
+        # the compiled query's inputs (sim.legged.kernels.route_query), contiguous
+        self._k_normal = np.ascontiguousarray(self._normal[: self._npoly])
+        self._k_offset = np.ascontiguousarray(self._offset[: self._npoly])
+        self._k_len = np.array([len(p) for p in self.polygons], dtype=np.int64)
+        self._k_ends = np.ascontiguousarray(self._ends)
+        self._k_tan_mat = np.ascontiguousarray(self._tan_mat)
+        self._k_tan_off = np.ascontiguousarray(self._tan_off)
+        self._k_dist = np.ascontiguousarray(self._dist[cand])
+        self._k_head = np.empty((4, 2))
+        self._chains: dict[int, np.ndarray] = {}
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
         """``(N,)`` bool: points strictly inside some (shrunk) polygon."""
@@ -347,6 +358,30 @@ class FloorRoute:
         return pts.copy(), length
 
     def _route(self, p: np.ndarray) -> tuple[np.ndarray, float]:
+        if not kernels.AVAILABLE:
+            return self._route_numpy(p)
+        kind, n_head, corner, length = kernels.route_query(
+            p, self._k_normal, self._k_offset, self._k_len, _EPS, self._k_ends,
+            self._k_tan_mat, self._k_tan_off, self._k_dist, self._k_head,
+        )  # fmt: skip
+        head = self._k_head[:n_head]
+        if kind != kernels.VIA_CORNER:
+            return np.concatenate([head, self.goal[None]]), length
+        return np.concatenate([head, self._chain(int(self._reachable[corner]))]), length
+
+    def _chain(self, corner: int) -> np.ndarray:
+        """Nodes ``(K, 2)`` of the shortest route from a corner to the goal (both included)."""
+        chain = self._chains.get(corner)
+        if chain is None:
+            nodes = [corner]
+            goal_node = len(self._nodes) - 1
+            while nodes[-1] != goal_node:
+                nodes.append(int(self._pred[nodes[-1]]))
+            chain = self._chains[corner] = self._nodes[nodes]
+        return chain
+
+    def _route_numpy(self, p: np.ndarray) -> tuple[np.ndarray, float]:
+        """:meth:`_route` in numpy (the reference of :func:`sim.legged.kernels.route_query`)."""
         head = [p]
         q = p
         for _ in range(3):
@@ -371,12 +406,9 @@ class FloorRoute:
             return np.concatenate([out, self.goal[None]]), math.inf
         cost = dist[seen] + self._dist[self._reachable[seen]]
         i = int(np.argmin(cost))
-        best = int(self._reachable[seen[i]])
-        chain = [best]
-        goal_node = len(self._nodes) - 1
-        while chain[-1] != goal_node:
-            chain.append(int(self._pred[chain[-1]]))
-        return np.concatenate([out, self._nodes[chain]]), lead + float(cost[i])
+        return np.concatenate([out, self._chain(int(self._reachable[seen[i]]))]), lead + float(
+            cost[i]
+        )
 
     def _clear_from(self, q: np.ndarray, pick: np.ndarray) -> np.ndarray:
         """:meth:`_clear` for the segments from one point ``q`` to the query ends ``pick``
@@ -445,6 +477,28 @@ class FloorRoute:
         pts, total = self.route(np.array([x, y]))
         if not math.isfinite(total):
             total = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+        if kernels.AVAILABLE:
+            local, dirs = np.empty((n_samples, 2)), np.empty((n_samples, 2))
+            kernels.future_samples(
+                pts, total, np.array([x, y, yaw]), n_samples, float(dt_per_sample), float(speed),
+                math.nan if max_yaw_rate is None else float(max_yaw_rate), local, dirs,
+            )  # fmt: skip
+            return local, dirs
+        return self._future_numpy(pts, total, (x, y, yaw), n_samples, dt_per_sample, speed,
+                                  max_yaw_rate)  # fmt: skip
+
+    @staticmethod
+    def _future_numpy(
+        pts: np.ndarray,
+        total: float,
+        pose: tuple[float, float, float],
+        n_samples: int,
+        dt_per_sample: float,
+        speed: float,
+        max_yaw_rate: float | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`future` in numpy (the reference of :func:`sim.legged.kernels.future_samples`)."""
+        x, y, yaw = pose
         t = dt_per_sample * np.arange(1, n_samples + 1)
         s = np.minimum(speed * t, total)
         world, heading = _along(pts, s)

@@ -33,6 +33,7 @@ from robopfnn.layout import Layout
 from robopfnn.legged_controller import LeggedPFNNController
 from sim.config import EpisodeSettings, Mode
 from sim.env import GeomClasses
+from sim.legged import kernels
 from sim.legged.biped_expert import BipedExpert, BipedExpertConfig
 from sim.legged.features import (
     BaseHistory,
@@ -48,7 +49,7 @@ from sim.legged.quadruped_expert import (
     LeggedState,
     QuadrupedExpert,
     QuadrupedExpertConfig,
-    measure,
+    StateReader,
 )
 from sim.legged.route import FloorRoute, RouteConfig
 from sim.legged.scenes import (
@@ -258,6 +259,7 @@ class LeggedStage(Stage[LeggedObservation]):
         self.legged_scene = scene
         self.info = robot_info(task.robot)
         self.spec = legged_feature_spec(model, self.info)
+        self._measure = StateReader(model, self.info.base_body)
         self.style = style
         self.half_width = robot_footprint(model, self.info).half_width
         self.walker = walker = task.walker
@@ -275,6 +277,7 @@ class LeggedStage(Stage[LeggedObservation]):
         self.classes = GeomClasses(model)
         self._feet = frozenset(self.spec.foot_geoms)
         self._fallen_geoms = _fall_geoms(model, self.info.base_body, self._feet, walker.feet_only)
+        self._kind = _contact_kinds(self.classes, self._feet, self._fallen_geoms)
         self.standing_z = _standing_height(model, self.spec.base_body)
         self.history = BaseHistory(0.02, self.features.window_s)
 
@@ -323,7 +326,7 @@ class LeggedStage(Stage[LeggedObservation]):
             self.model, data, self.spec, self.history, self.route, self.features, self._style_w
         )
         return LeggedObservation(
-            state=measure(self.model, data, self.info.base_body),
+            state=self._measure(data),
             pose=pose,
             x=np.concatenate([groups[name] for name in self._input_names]),
             goal_offset=self.goal_xy - pose[:2],
@@ -333,6 +336,30 @@ class LeggedStage(Stage[LeggedObservation]):
         )
 
     def judge(self, data: mujoco.MjData, obs: LeggedObservation) -> Verdict:
+        if kernels.AVAILABLE:
+            con = data.contact
+            flags = kernels.contact_flags(con.geom1, con.geom2, con.dist, self._kind)
+            selfc = bool(flags & kernels.SELF_CONTACT)
+            obstacle = bool(flags & kernels.OBSTACLE_CONTACT)
+            floor = bool(flags & kernels.FLOOR_CONTACT)
+            fallen = bool(flags & kernels.FALLEN)
+        else:
+            obstacle, floor, selfc, fallen = self._contacts_numpy(data)
+        b = self.spec.base_body
+        up_z = float(data.xmat[b][8])
+        low = float(data.xpos[b][2]) < FALL_HEIGHT_FRACTION * self.standing_z
+        return Verdict(
+            error_m=obs.goal_error_m,
+            clearance_m=obs.clearance_m,
+            obstacle_contact=obstacle,
+            floor_contact=floor,
+            self_contact=selfc,
+            fell=bool(fallen or up_z < self.walker.fall_up_z or low),
+        )
+
+    def _contacts_numpy(self, data: mujoco.MjData) -> tuple[bool, bool, bool, bool]:
+        """Obstacle, floor, self contact and a fall geom on the floor, in Python (the
+        reference of :func:`sim.legged.kernels.contact_flags`)."""
         obstacle = floor = selfc = fallen = False
         is_robot, is_obst, is_floor = (
             self.classes.is_robot,
@@ -353,17 +380,7 @@ class LeggedStage(Stage[LeggedObservation]):
                 elif is_floor[other] and mine not in self._feet:
                     floor = True
                     fallen = fallen or mine in self._fallen_geoms
-        b = self.spec.base_body
-        up_z = float(data.xmat[b][8])
-        low = float(data.xpos[b][2]) < FALL_HEIGHT_FRACTION * self.standing_z
-        return Verdict(
-            error_m=obs.goal_error_m,
-            clearance_m=obs.clearance_m,
-            obstacle_contact=obstacle,
-            floor_contact=floor,
-            self_contact=selfc,
-            fell=bool(fallen or up_z < self.walker.fall_up_z or low),
-        )
+        return obstacle, floor, selfc, fallen
 
     def expert(self, settings: EpisodeSettings, config: Any = None) -> LeggedExpertPolicy:
         if self.style is not None:
@@ -470,6 +487,20 @@ class LeggedStage(Stage[LeggedObservation]):
     def camera(self) -> dict[str, Any]:
         # from high above, so the obstacles (up to 0.5 m tall) do not hide the robot
         return {"track_body": self.info.base_body, "distance": 2.2, "elevation": -65.0}
+
+
+def _contact_kinds(
+    classes: GeomClasses, feet: frozenset[int], fallen: frozenset[int]
+) -> np.ndarray:
+    """Per geom, its class bits for :func:`sim.legged.kernels.contact_flags` ``(ngeom,)``."""
+    kind = (
+        classes.is_robot * kernels.ROBOT
+        + classes.is_obstacle * kernels.OBSTACLE
+        + classes.is_floor * kernels.FLOOR
+    ).astype(np.int64)
+    kind[list(feet)] |= kernels.FOOT
+    kind[list(fallen)] |= kernels.FALL
+    return kind
 
 
 def _fall_geoms(
