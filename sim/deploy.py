@@ -23,6 +23,7 @@ import numpy as np
 from hardware.opencr import ImuReading, quat_to_rpy, rpy_to_quat
 from robopfnn.errors import ConfigError
 from sim.goals import scene_for_goal
+from sim.robot import OBSTACLE_GROUP
 from sim.task import Policy, Stage, task_for
 
 
@@ -94,8 +95,11 @@ class LegOdometry:
     its velocity is minus the mean velocity of the stance feet's contact points relative to
     the base (their Jacobians with the measured joint velocities and the gyro). In the air
     (no foot in stance two ticks in a row) it coasts at the last velocity for ``dt`` [s].
-    The floor is taken as flat: the base's height keeps the stance feet at the height they
-    stood at on the first tick (against the drift of summed displacements).
+    The floor is taken as flat, at height ``floor_z``: the base's height puts the stance feet
+    on it (against the drift of summed displacements). Without ``floor_z``, the floor is where
+    the stance feet stood on the first tick, so the first tick's base height is ``start``'s: a
+    rig whose robot has slumped before the first tick (servos still limp) then reads its base
+    too high by the slump for the whole run.
 
     Args:
         model: The robot's compiled model (a free base; feet as geoms).
@@ -104,11 +108,12 @@ class LegOdometry:
         dt: Control period [s] (for coasting).
         contacts: Predicted foot contacts ``(F,)`` of this tick (0..1), or None.
         band_m: Height band above the lowest foot that counts as on the ground [m].
+        floor_z: The floor's height in the world [m] (None: the first tick's stance feet).
     """
 
     def __init__(self, model: mujoco.MjModel, foot_geoms: Sequence[int], start: np.ndarray,
                  dt: float, contacts: Callable[[], np.ndarray | None] | None = None,
-                 band_m: float = 0.01) -> None:
+                 band_m: float = 0.01, floor_z: float | None = None) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
         self.free = _free_joint(model)
@@ -132,7 +137,7 @@ class LegOdometry:
         self._rel = np.zeros((len(self.feet), 3))  # (F, 3) contact points - base, world [m]
         self._stance = np.zeros(len(self.feet), bool)
         self._jac = np.zeros((3, model.nv))
-        self.floor_z: float | None = None  # the floor's height, from the first stance [m]
+        self.floor_z = floor_z  # the floor's height [m]; None: from the first stance
 
     def _pose(self, quat: np.ndarray, gyro: np.ndarray, q: np.ndarray, dq: np.ndarray) -> None:
         d = self.data
@@ -229,6 +234,23 @@ class ImuLegOdometry:
         state = BaseState(position=position, quat=quat, lin_vel=velocity, gyro=gyro)
         self.trace.append(state)
         return state
+
+
+def floor_height(model: mujoco.MjModel) -> float | None:
+    """Height [m] of the scene's floor: its highest horizontal plane among the colliding world
+    geoms outside the obstacle group; None when the floor is not such planes only (a height
+    field's terrain is not flat)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    heights = []
+    for g in range(model.ngeom):
+        colliding = model.geom_contype[g] or model.geom_conaffinity[g]
+        if model.geom_bodyid[g] != 0 or model.geom_group[g] == OBSTACLE_GROUP or not colliding:
+            continue
+        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or data.geom_xmat[g][8] < 1 - 1e-12:
+            return None
+        heights.append(float(data.geom_xpos[g][2]))
+    return max(heights) if heights else None
 
 
 def _free_joint(model: mujoco.MjModel) -> int:
@@ -346,5 +368,6 @@ def imu_odometry(stage: Stage[Any], policy: Policy[Any], imu: AttitudeSensor | N
         return None if c is None else np.asarray(c)
 
     dt = control_period_s or stage.task.rollout_config().settings().control_period_s
-    odometry = LegOdometry(model, feet, np.array(model.qpos0[adr : adr + 3]), dt, contacts)
+    odometry = LegOdometry(model, feet, np.array(model.qpos0[adr : adr + 3]), dt, contacts,
+                           floor_z=floor_height(model))
     return ImuLegOdometry(imu, odometry, np.array(model.qpos0[adr + 3 : adr + 7]))

@@ -85,7 +85,7 @@ def test_odometry_follows_the_simulated_walk() -> None:
     base = imu_odometry(stage, policy, imu)
     jnt = stage.model.actuator_trnid[:, 0]
     qa, va = stage.model.jnt_qposadr[jnt], stage.model.jnt_dofadr[jnt]
-    worst = {"att": 0.0, "gyro": 0.0, "pos": 0.0}
+    worst = {"att": 0.0, "gyro": 0.0, "pos": 0.0, "z": 0.0}
 
     def hook(model: mujoco.MjModel, data: mujoco.MjData) -> None:
         imu.data = data
@@ -94,6 +94,7 @@ def test_odometry_follows_the_simulated_walk() -> None:
         worst["att"] = max(worst["att"], 2 * np.arccos(min(1.0, dq)))
         worst["gyro"] = max(worst["gyro"], float(np.abs(b.gyro - data.qvel[3:6]).max()))
         worst["pos"] = max(worst["pos"], float(np.linalg.norm(b.position - data.qpos[0:3])))
+        worst["z"] = max(worst["z"], abs(float(b.position[2] - data.qpos[2])))
 
     cfg = TASK.rollout_config(max_time_s=3.0)
     run_episode(scene, policy, cfg, stage=stage, on_frame=hook)
@@ -104,6 +105,8 @@ def test_odometry_follows_the_simulated_walk() -> None:
     # 5.6 cm measured: the simulated feet slip (their contact points move 7.5 cm/s on
     # average while in contact); an odometry that stood still would be off by the 0.3 m+
     assert worst["pos"] < 0.08
+    # the height from the stance feet on the floor: their penetration and the band
+    assert worst["z"] < 0.01
 
 
 def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
@@ -111,6 +114,7 @@ def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
     the bus of a physics rig: it walks, its estimate follows the simulated trunk."""
     scene = TASK.scene(SEED)
     plant = physics_plant(scene)
+    plant.advance(1.0)  # as a rig stands before deploy starts: servos limp, the robot slumps
     servo_map = load_servo_map(models_xml.servos_toml("quadruped"))
     rig = MockRig.from_servo_map(servo_map, MockRigConfig(baudrate=servo_map.baudrate),
                                  plant=plant, devices=[VirtualOpenCR(source=plant.imu)])
@@ -135,4 +139,9 @@ def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
     assert result.reason is StopReason.MAX_TICKS and result.torque_off_failed == ()
     assert len(base.trace) == 100
     assert np.linalg.norm(true[:2] - start[:2]) > 0.1  # it walked
-    assert np.linalg.norm(base.trace[-1].position[:2] - true[:2]) < 0.1
+    # the walk as odometry saw it against the trunk's (the slump's own shift is unobserved)
+    walked_est = base.trace[-1].position[:2] - base.trace[0].position[:2]
+    assert np.linalg.norm(walked_est - (true[:2] - start[:2])) < 0.1
+    # the robot had slumped 4.5 cm before the first tick: the height comes from the feet on
+    # the floor (2.4 mm off measured), not from the scene's start height (4.6 cm off)
+    assert abs(base.trace[-1].position[2] - true[2]) < 0.015
