@@ -21,7 +21,6 @@ import json
 import os
 import platform
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,63 +30,32 @@ import mujoco
 import numpy as np
 
 from sim.env import Env, EnvConfig
+from sim.legged.dynamics import DynamicsChange
 from sim.legged.scenes import LeggedSceneConfig
 from sim.legged.task import LeggedWalkTask
-from sim.task import Stage
 
-Change = Callable[[mujoco.MjModel, Stage[Any]], None]
-
-
-def _gain(f: float) -> Change:
-    def apply(m: mujoco.MjModel, stage: Stage[Any]) -> None:
-        m.actuator_gainprm[:, 0] *= f
-        m.actuator_biasprm[:, 1] *= f
-
-    return apply
-
-
-def _friction(mu: float) -> Change:
-    # MuJoCo takes the larger sliding friction of the two geoms in contact: the floor's and
-    # every robot geom's are set, so mu is what a foot meets
-    def apply(m: mujoco.MjModel, stage: Stage[Any]) -> None:
-        floor = (m.geom_bodyid == 0) & (m.geom_group != 1)
-        robot = m.geom_bodyid != 0
-        m.geom_friction[floor | robot, 0] = mu
-
-    return apply
-
-
-def _trunk_mass(f: float) -> Change:
-    def apply(m: mujoco.MjModel, stage: Stage[Any]) -> None:
-        b = stage.spec.base_body  # type: ignore[attr-defined]
-        m.body_mass[b] *= f
-        m.body_inertia[b] *= f
-
-    return apply
-
-
-CONDITIONS: dict[str, tuple[Change | None, float, float]] = {
+CONDITIONS: dict[str, tuple[DynamicsChange | None, float, float]] = {
     "nominal": (None, 0.0, 0.0),
-    "p_gain_x0.8": (_gain(0.8), 0.0, 0.0),
-    "p_gain_x1.2": (_gain(1.2), 0.0, 0.0),
-    "friction_0.6": (_friction(0.6), 0.0, 0.0),
-    "friction_1.2": (_friction(1.2), 0.0, 0.0),
+    "p_gain_x0.8": (DynamicsChange(p_gain=0.8), 0.0, 0.0),
+    "p_gain_x1.2": (DynamicsChange(p_gain=1.2), 0.0, 0.0),
+    "friction_0.6": (DynamicsChange(friction=0.6), 0.0, 0.0),
+    "friction_1.2": (DynamicsChange(friction=1.2), 0.0, 0.0),
     "latency_10ms": (None, 0.010, 0.0),
     "latency_20ms": (None, 0.020, 0.0),
-    "trunk_mass_+20%": (_trunk_mass(1.2), 0.0, 0.0),
+    "trunk_mass_+20%": (DynamicsChange(trunk_mass=1.2), 0.0, 0.0),
     "terrain_1cm": (None, 0.0, 0.01),
     "terrain_2cm": (None, 0.0, 0.02),
 }
 """Condition -> (model change, action latency [s], terrain amplitude [m])."""
 
 
-def episode(task: Any, seed: int, controller: str, model_path: Path | None, change: Change | None,
-            latency_s: float) -> dict[str, Any]:
+def episode(task: Any, seed: int, controller: str, model_path: Path | None,
+            change: DynamicsChange | None, latency_s: float) -> dict[str, Any]:
     cfg = task.rollout_config()
     scene = task.scene(seed)
     stage = task.stage(scene)
     if change is not None:
-        change(stage.model, stage)
+        change.apply(stage.model, stage.spec.base_body)
     env = Env(stage.model, EnvConfig(control_period_s=cfg.control_period_s))
     policy = stage.expert(cfg.settings()) if controller == "expert" else stage.pfnn(model_path)
     env.reset(np.asarray(scene.q_start))

@@ -177,6 +177,9 @@ class DatagenConfig:
         styles: Legged styles drawn per episode (:mod:`sim.legged.styles`): ``"all"`` or a
             comma list of names, each episode's drawn from its seed; the input then holds the
             style one-hot. Empty: no style input, the walker's own gait and limits.
+        randomize_dynamics: Draw each episode's dynamics from the task's
+            :meth:`sim.task.Task.dynamics_ranges` (legged: servo P gain, floor friction, trunk
+            mass; :mod:`sim.legged.dynamics`), seeded by the episode's seed.
         aggregation: How ``handover_model`` is used (:mod:`sim.aggregation`): ``"handover"``
             (the PFNN, then the expert's recovery, which is recorded), ``"relabel"`` (DAgger
             proper: the PFNN drives the whole episode and every state it visits is labelled
@@ -222,6 +225,12 @@ class DatagenConfig:
         "the input gets the style one-hot (default: none, no style input)",
     )
 
+    randomize_dynamics: bool = param(
+        False,
+        "legged: draw each episode's servo P gain, floor friction and trunk mass (domain "
+        "randomisation; the task's ranges, e.g. P gain x0.8-1.2)",
+    )
+
     def style_names(self) -> tuple[str, ...]:
         """The styles episodes draw from (empty: unstyled)."""
         return _task(self.robot).parse_styles(self.styles) if self.styles else ()
@@ -237,6 +246,10 @@ class DatagenConfig:
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
         check_fields(self, "datagen config")
+        if self.randomize_dynamics and task.dynamics_ranges() is None:
+            raise ConfigError(
+                f"the {self.robot}'s {task.name} task has no dynamics randomisation"
+            )
         if self.styles:
             self.style_names()  # unknown names stop here
             n = len(task.styles())

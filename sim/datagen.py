@@ -68,6 +68,9 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         pfnn: Any = None
         if cfg.handover_model is not None:
             pfnn = stage.pfnn(Path(cfg.handover_model))
+        dynamics = None
+        if cfg.randomize_dynamics:  # after the controllers: they see the nominal model
+            dynamics = stage.randomize_dynamics(np.random.default_rng([seed, 2]))
         rng = np.random.default_rng([seed, 1])
         policy = strat.policy(expert, pfnn, rng, cfg)
         res = run_episode(
@@ -85,6 +88,8 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     outcome = strat.outcome(seed, cfg, stage, res, policy)
     if style is not None:
         outcome.summary["style"] = style
+    if dynamics is not None:
+        outcome.summary["dynamics"] = dynamics
     return outcome
 
 

@@ -158,6 +158,16 @@ class Stage(ABC, Generic[ObsT]):
         """World points ``(K, 3)`` a video draws each frame (the route), or None."""
         return None
 
+    def randomize_dynamics(self, rng: np.random.Generator) -> dict[str, Any]:
+        """Draw this episode's dynamics (:meth:`Task.dynamics_ranges`) and change
+        :attr:`model` with them; returns what was drawn.
+
+        Raises:
+            ConfigError: the task has no dynamics randomisation.
+        """
+        task = self.task
+        raise ConfigError(f"the {task.robot}'s {task.name} task has no dynamics randomisation")
+
     def camera(self) -> dict[str, Any]:
         """Free-camera placement of videos: ``distance, azimuth, elevation, lookat``."""
         return {}
@@ -265,6 +275,10 @@ class Task(ABC, Generic[ObsT]):
 
     def default_expert_config(self) -> Any:
         """The expert's tuning data generation uses by default."""
+        return None
+
+    def dynamics_ranges(self) -> Any:
+        """What :meth:`Stage.randomize_dynamics` draws from; None: the task has none."""
         return None
 
     def datagen_defaults(self) -> dict[str, float]:

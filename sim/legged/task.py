@@ -35,6 +35,7 @@ from sim.config import EpisodeSettings, Mode
 from sim.env import GeomClasses
 from sim.legged import kernels
 from sim.legged.biped_expert import BipedExpert, BipedExpertConfig
+from sim.legged.dynamics import DynamicsRanges
 from sim.legged.features import (
     BaseHistory,
     LeggedFeatureConfig,
@@ -335,6 +336,11 @@ class LeggedStage(Stage[LeggedObservation]):
             root_vel=groups["base_vel"],
         )
 
+    def randomize_dynamics(self, rng: np.random.Generator) -> dict[str, Any]:
+        change = self.task.dynamics_ranges().draw(rng)
+        change.apply(self.model, self.spec.base_body)
+        return change.to_json()
+
     def judge(self, data: mujoco.MjData, obs: LeggedObservation) -> Verdict:
         if kernels.AVAILABLE:
             con = data.contact
@@ -550,10 +556,15 @@ class LeggedWalkTask(Task[LeggedObservation]):
     }
 
     def __init__(
-        self, robot: str = "quadruped", scene_config: LeggedSceneConfig | None = None
+        self,
+        robot: str = "quadruped",
+        scene_config: LeggedSceneConfig | None = None,
+        dynamics: DynamicsRanges | None = None,
     ) -> None:
         """``scene_config``: how scenes are drawn (default: flat floor, the task's route
-        margin); a given one keeps its own terrain and counts, at the task's margin."""
+        margin); a given one keeps its own terrain and counts, at the task's margin.
+        ``dynamics``: what :meth:`LeggedStage.randomize_dynamics` draws from (default: the
+        span of the robustness conditions)."""
         if robot not in WALKERS:
             raise ConfigError(f"no walker for robot {robot!r}; walkers: {', '.join(WALKERS)}")
         self.robot = robot
@@ -561,6 +572,7 @@ class LeggedWalkTask(Task[LeggedObservation]):
         self.features = LeggedFeatureConfig(
             nominal_speed=self.walker.max_speed, max_yaw_rate=self.walker.max_yaw_rate
         )
+        self._dynamics = dynamics or DynamicsRanges()
         # every scene has a route at the task's margin
         self.scene_config = replace(
             scene_config or LeggedSceneConfig(), route_margin_m=ROUTE_MARGIN_M
@@ -623,6 +635,9 @@ class LeggedWalkTask(Task[LeggedObservation]):
         )
         out = mirror.rows(X, Y, P)
         return out[0].astype(X.dtype), out[1].astype(Y.dtype), out[2].astype(P.dtype)
+
+    def dynamics_ranges(self) -> DynamicsRanges:
+        return self._dynamics
 
     def default_expert_config(self) -> Any:
         return self.walker.default_config()
