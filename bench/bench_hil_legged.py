@@ -11,10 +11,11 @@ For each held-out scene seed S (from 1,000,000) this runs, each command in its o
    dynamixel-sdk over the pty, the streaming loop, the PFNN fed the measured servo state and
    the base state of ``sim.deploy.ImuLegOdometry``; L is the rollout's time limit.
 
-Deploy judges the goal on its own estimate of the base; the rig's truth (T.json, the
-simulated trunk when the rig stops) says whether the robot really got there (within the
-task's 0.15 m) and how far odometry drifted (estimated minus true base position on the
-floor at the end). The result goes to ``--json`` (default bench_hil_legged.json).
+Deploy first stands the robot up from its limp slump (``sim.deploy.StandUp``, 2 s, added to
+L), then judges the goal on its own estimate of the base; the rig's truth (T.json, the
+simulated trunk when deploy's servos let go at the end) says whether the robot really got
+there (within the task's 0.15 m) and how far odometry drifted (estimated minus true base
+position on the floor at the end). The result goes to ``--json`` (default bench_hil_legged.json).
 
 Usage: python bench/bench_hil_legged.py [--scenes 10] [--first 1000000] [--max-step 0.12]
 """
@@ -51,7 +52,9 @@ def _deploy(seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, 
     t = json.loads(truth.read_text())
     v = s.get("goal_verdict") or {}
     est = s["base_estimate"]["position"]
-    true = t["base_position"]
+    # the trunk when deploy ended and the servos let go (it slumps after that)
+    true = t.get("base_position_at_release", t["base_position"])
+    quat = t.get("base_quat_at_release", t["base_quat"])
     goal = v.get("goal", [math.nan, math.nan])
     true_error = math.dist(true[:2], goal[:2])
     return {"success": rc == 0, "reason": s["reason"],
@@ -59,7 +62,7 @@ def _deploy(seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, 
             "final_error_estimated_m": s.get("final_error_m"),
             "final_error_true_m": true_error, "reached_true": true_error < TOLERANCE_M,
             "drift_m": math.dist(est[:2], true[:2]), "drift_z_m": est[2] - true[2],
-            "true_upright": _up_z(t["base_quat"]) > 0.5,
+            "true_upright": _up_z(quat) > 0.5,
             "time_s": s["ticks"] * s["period_mean_s"], "ticks": s["ticks"],
             "overruns": s["overruns"], "period_mean_s": s["period_mean_s"],
             "step_limited": s["step_limited"], "fall_ticks": v.get("fall_ticks"),
@@ -116,11 +119,16 @@ def main() -> int:
 
 def _time_limit(seed: int) -> float:
     """The legged task's time limit on scene ``seed`` [s] (it scales with the route)."""
+    import numpy as np
+
+    from sim.deploy import StandUp
     from sim.task import task_for
 
     task = task_for("quadruped")
+    cfg = task.rollout_config()
     stage = task.stage(task.scene(seed))
-    return float(stage.time_limit_s(task.rollout_config().settings()))
+    stand = StandUp(np.zeros(1), cfg.control_period_s)  # deploy's first ticks: standing up
+    return float(stage.time_limit_s(cfg.settings())) + stand.ticks * cfg.control_period_s
 
 
 if __name__ == "__main__":

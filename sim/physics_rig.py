@@ -72,6 +72,9 @@ class PhysicsPlant:
         free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
         self._free = int(free[0]) if len(free) else -1
         self._carry = 0.0  # simulated time owed below one physics step [s]
+        self._held = False  # some servo holds torque
+        self.release_pose: tuple[np.ndarray, np.ndarray] | None = None
+        """The free base's pose when the servos last all let go (:meth:`command`), or None."""
         mujoco.mj_resetData(model, self.data)
         if q0 is not None:
             q = np.asarray(q0, dtype=float)
@@ -94,6 +97,10 @@ class PhysicsPlant:
     def command(self, command: PlantCommand) -> None:
         """Set references, stiffness, limpness and torque limits (see the module docstring)."""
         on = np.asarray(command.torque_on, bool)
+        if self._held and not on.any() and self._free >= 0:
+            # the pose the robot was held in: it slumps from here (the end of a deploy)
+            self.release_pose = self.base_pose()
+        self._held = bool(on.any())
         kp = np.where(on, self.kp0 * np.asarray(command.gain_scale, float), 0.0)
         m = self.model
         m.actuator_gainprm[:, 0] = kp

@@ -197,7 +197,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "with --physics, level at rest without")
     p.add_argument("--state-out", type=out_file(".json"), default=None, metavar="PATH",
                    help="with --physics: when the rig stops, write the simulated robot's "
-                        "state (time, joints, base position and orientation) to this JSON")
+                        "state (time, joints, base position and orientation; a floating base "
+                        "also where it was when the servos last let go) to this JSON")
     add_flags(p, SceneFlags)
     p.set_defaults(func=_cmd_mock_rig)
 
@@ -487,6 +488,10 @@ def _write_plant_state(plant: Any, path: Path) -> None:
     if plant.floating:
         position, quat = plant.base_pose()
         out.update({"base_position": position.tolist(), "base_quat": quat.tolist()})
+        if plant.release_pose is not None:  # the servos let go before the rig stopped
+            position, quat = plant.release_pose
+            out.update({"base_position_at_release": position.tolist(),
+                        "base_quat_at_release": quat.tolist()})
     path.write_text(json.dumps(out, indent=1), encoding="utf-8")
 
 
@@ -578,16 +583,24 @@ def _pfnn_source(robot: str, scene: Scene, goal_text: str | None, flags: SceneFl
     stage = task_for(robot).stage(scene)
     if robot == "arm":
         return PFNNTargetSource(stage, stage.pfnn(model_path))
+    from sim.deploy import StandUp
+
+    # the servos are limp until the bus is configured: first up to the start pose
+    dt = stage.task.rollout_config().control_period_s
+    stand = StandUp(np.asarray(scene.q_start, dtype=float), dt)
+    log.info("standing up to the start pose for %.1f s before the PFNN walks", stand.ticks * dt)
     if not dry_run:
         from sim.deploy import imu_odometry
 
         # the OpenCR's IMU is connected once the bus is open (_connect_imu)
         policy = stage.pfnn(model_path)
-        return PFNNTargetSource(stage, policy, base_state=imu_odometry(stage, policy))
+        return PFNNTargetSource(stage, policy, base_state=imu_odometry(stage, policy),
+                                stand_up=stand)
     from sim.deploy import StandingBase
 
     log.warning("dry run of a legged robot: its base is held at the scene's start pose")
-    return PFNNTargetSource(stage, stage.pfnn(model_path), base_state=StandingBase(stage.model))
+    return PFNNTargetSource(stage, stage.pfnn(model_path), base_state=StandingBase(stage.model),
+                            stand_up=stand)
 
 
 def _connect_imu(source: Any, bus: Any, imu_id: int | None) -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pytest
 
 import models_xml
 from hardware import opencr as oc
@@ -17,7 +18,9 @@ from hardware.mock_rig.opencr import VirtualOpenCR
 from hardware.port import open_port
 from hardware.servo_map import load_servo_map
 from hardware.stream import StopReason, StreamConfig, Streamer
-from sim.deploy import PFNNTargetSource, imu_odometry
+from robopfnn.cli.hardware import _goal_verdict
+from robopfnn.errors import ConfigError
+from sim.deploy import PFNNTargetSource, StandUp, imu_odometry
 from sim.physics_rig import physics_plant
 from sim.rollout import run_episode
 from sim.task import task_for
@@ -114,7 +117,7 @@ def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
     the bus of a physics rig: it walks, its estimate follows the simulated trunk."""
     scene = TASK.scene(SEED)
     plant = physics_plant(scene)
-    plant.advance(1.0)  # as a rig stands before deploy starts: servos limp, the robot slumps
+    plant.advance(3.0)  # as a rig stands before deploy starts: servos limp, the robot slumps
     servo_map = load_servo_map(models_xml.servos_toml("quadruped"))
     rig = MockRig.from_servo_map(servo_map, MockRigConfig(baudrate=servo_map.baudrate),
                                  plant=plant, devices=[VirtualOpenCR(source=plant.imu)])
@@ -122,26 +125,49 @@ def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
     stage = TASK.stage(scene)
     policy = stage.pfnn()
     base = imu_odometry(stage, policy)
-    source = PFNNTargetSource(stage, policy, base_state=base)
+    stand = StandUp(np.asarray(scene.q_start), 0.02)
+    source = PFNNTargetSource(stage, policy, base_state=base, stand_up=stand)
     bus = Bus(open_port(rig.port_path, servo_map.baudrate, 20.0), servo_map)
+    slumped = plant.base_pose()[0][2]
     try:
         bus.verify()
         base.imu = oc.OpenCRImu(bus)
         base.imu.verify()
         limits = bus.configure()
-        start = plant.base_pose()[0]
-        result = Streamer(bus, StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=100),
-                          tmp_path / "log.csv", limits).run(source)
+        cfg = StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=stand.ticks + 100)
+        streamer = Streamer(bus, cfg, tmp_path / "log.csv", limits)
+        result = streamer.run(source)
         true = plant.base_pose()[0]
     finally:
         bus.close()
         rig.close()
     assert result.reason is StopReason.MAX_TICKS and result.torque_off_failed == ()
-    assert len(base.trace) == 100
+    assert len(base.trace) == len(source.q_trace) == 100  # the walk's ticks: after standing up
+    start = base.trace[0].position
+    # up from the slump: the task's judge on the deploy's joints and base sees no fall (begun
+    # from the slump, the PFNN walked crouched, its knees on the floor: 570 of 1,400 ticks)
+    verdict = _goal_verdict(scene, np.array(source.q_trace),
+                            np.array([np.r_[b.position, b.quat] for b in base.trace]))
+    assert verdict["fall_ticks"] == 0
+    assert slumped < 0.75 * stage.standing_z < true[2]
     assert np.linalg.norm(true[:2] - start[:2]) > 0.1  # it walked
-    # the walk as odometry saw it against the trunk's (the slump's own shift is unobserved)
-    walked_est = base.trace[-1].position[:2] - base.trace[0].position[:2]
-    assert np.linalg.norm(walked_est - (true[:2] - start[:2])) < 0.1
-    # the robot had slumped 4.5 cm before the first tick: the height comes from the feet on
-    # the floor (2.4 mm off measured), not from the scene's start height (4.6 cm off)
+    assert np.linalg.norm(base.trace[-1].position[:2] - true[:2]) < 0.1
+    # the height comes from the feet on the floor, not from the scene's start height
     assert abs(base.trace[-1].position[2] - true[2]) < 0.015
+
+
+def test_stand_up_ramps_to_the_start_pose_then_hands_over() -> None:
+    q0, q1 = np.zeros(3), np.array([0.5, -1.0, 0.2])
+    stand = StandUp(q1, dt=0.02, ramp_s=0.2, hold_s=0.1)
+    assert stand.ticks == 15
+    out = [stand(q0 + 0.01 * k) for k in range(16)]  # the measured pose moves: ignored
+    ramp = np.array(out[:10])
+    u = (ramp - q0) / (q1 - q0)
+    assert np.all(np.diff(u, axis=0) > 0) and np.allclose(u[:, 0], u[:, 1])  # one smoothstep
+    np.testing.assert_allclose(ramp[-1], q1)
+    assert all(np.array_equal(o, q1) for o in out[10:15]) and out[15] is None and stand.done
+    # smooth: the first and the last steps are the smallest
+    steps = np.abs(np.diff(np.vstack([q0, ramp]), axis=0))[:, 0]
+    assert steps[0] < steps[4] and steps[-1] < steps[4]
+    with pytest.raises(ConfigError):
+        StandUp(q1, dt=0.0)

@@ -84,6 +84,25 @@ def test_torque_off_is_limp_and_the_limit_caps_torque() -> None:
         assert np.abs(plant.state().torque_nm).max() <= 0.1 + 1e-12
 
 
+def test_a_floating_base_remembers_where_the_servos_let_go() -> None:
+    """The truth of a legged deploy is the pose the robot was held in when deploy turned the
+    servos off at its end, not where it lies once it has slumped."""
+    plant = physics_plant(bare_scene("quadruped"))
+    q = plant.state().position_rad
+    assert plant.release_pose is None
+    plant.command(_command(plant, q))
+    plant.advance(1.0)  # standing, held
+    held = plant.base_pose()
+    plant.command(_command(plant, q, on=False))
+    plant.advance(1.0)  # slumped
+    pos, quat = plant.release_pose  # type: ignore[misc]
+    np.testing.assert_array_equal(pos, held[0])
+    np.testing.assert_array_equal(quat, held[1])
+    assert plant.base_pose()[0][2] < pos[2] - 0.02
+    plant.command(_command(plant, q, on=False))  # still off: no new release
+    np.testing.assert_array_equal(plant.release_pose[0], held[0])  # type: ignore[index]
+
+
 def test_time_advances_in_whole_steps_and_carries_the_rest() -> None:
     plant = physics_plant(bare_scene("arm"))
     ts = float(plant.model.opt.timestep)
