@@ -66,6 +66,8 @@ def _deploy(seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, 
             "time_s": s["ticks"] * s["period_mean_s"], "ticks": s["ticks"],
             "overruns": s["overruns"], "period_mean_s": s["period_mean_s"],
             "step_limited": s["step_limited"], "fall_ticks": v.get("fall_ticks"),
+            "first_fall_tick": v.get("first_fall_tick"),
+            "fall_floor_geoms": v.get("fall_floor_geoms"),
             "obstacle_contact_ticks": v.get("obstacle_contact_ticks"), "wall_s": wall}
 
 

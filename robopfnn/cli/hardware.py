@@ -527,8 +527,10 @@ def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None
     last, the state the controller stopped at) and, for a floating base, the base's estimated
     position and orientation ``base_rows`` (T, 7), through a kinematic copy of ``scene``:
     ``reached`` (final error within the task's tolerance), ``final_error_m``,
-    ``min_clearance_m``, ``obstacle_contact_ticks`` and ``success`` (the task's rule: reached,
-    no obstacle contact)."""
+    ``min_clearance_m``, ``obstacle_contact_ticks``, ``success`` (the task's rule: reached,
+    no obstacle contact, no fall) and, of the ticks judged a fall, ``fall_ticks``,
+    ``first_fall_tick`` and ``fall_floor_geoms`` (robot geom name -> fall ticks it touched the
+    floor in)."""
     import mujoco
     import numpy as np
 
@@ -544,6 +546,8 @@ def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None
     free_adr = int(model.jnt_qposadr[free[0]]) if len(free) else 0
     stage.begin(cfg.settings())
     contacts, falls, clearance, error = 0, 0, float("inf"), float("nan")
+    first_fall: int | None = None
+    on_floor: dict[str, int] = {}  # robot geoms on the floor in fall ticks, by name
     for k, q in enumerate(np.atleast_2d(q_rows)):
         data.qpos[adr] = q
         if base_rows is not None:
@@ -552,14 +556,34 @@ def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None
         v = stage.judge(data, stage.observe(data))
         contacts += int(v.obstacle_contact)
         falls += int(v.fell)
+        if v.fell:
+            first_fall = k if first_fall is None else first_fall
+            for name in _robot_geoms_on_floor(model, data):
+                on_floor[name] = on_floor.get(name, 0) + 1
         clearance = min(clearance, v.clearance_m)
         error = v.error_m
     reached = bool(error < cfg.tolerance_m)
     return {"reached": reached, "final_error_m": error, "tolerance_m": cfg.tolerance_m,
             "min_clearance_m": clearance, "obstacle_contact_ticks": contacts,
             "success": bool(stage.success(reached, contacts, falls)), "goal": list(scene.goal),
-            "fall_ticks": falls,
+            "fall_ticks": falls, "first_fall_tick": first_fall, "fall_floor_geoms": on_floor,
             "obstacles": len(scene.obstacles), "scene_seed": scene.seed}
+
+
+def _robot_geoms_on_floor(model: Any, data: Any) -> list[str]:
+    """Names of the robot geoms touching the floor now (what a fall tick shows)."""
+    from sim.env import GeomClasses
+
+    classes = GeomClasses(model)
+    names = []
+    for i in range(data.ncon):
+        c = data.contact[i]
+        if c.dist > 0:
+            continue
+        for mine, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            if classes.is_robot[mine] and classes.is_floor[other]:
+                names.append(model.geom(int(mine)).name or f"geom{int(mine)}")
+    return names
 
 
 def _pfnn_source(robot: str, scene: Scene, goal_text: str | None, flags: SceneFlags,
