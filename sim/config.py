@@ -177,6 +177,9 @@ class DatagenConfig:
         styles: Legged styles drawn per episode (:mod:`sim.legged.styles`): ``"all"`` or a
             comma list of names, each episode's drawn from its seed; the input then holds the
             style one-hot. Empty: no style input, the walker's own gait and limits.
+        mix_beta: With ``aggregation`` relabel or recover, the fraction of the way from the
+            PFNN's target to the expert's label that is executed (DAgger's mixture policy);
+            0: the PFNN alone.
         randomize_dynamics: Draw each episode's dynamics from the task's
             :meth:`sim.task.Task.dynamics_ranges` (legged: servo P gain, floor friction, trunk
             mass; :mod:`sim.legged.dynamics`), seeded by the episode's seed.
@@ -225,6 +228,13 @@ class DatagenConfig:
         "the input gets the style one-hot (default: none, no style input)",
     )
 
+    mix_beta: float = param(
+        0.0,
+        "with --aggregation relabel/recover: execute the PFNN's target moved this fraction "
+        "towards the expert's label (DAgger's mixture; 0 = the PFNN alone)",
+        ge=0,
+        lt=1,
+    )
     randomize_dynamics: bool = param(
         False,
         "legged: draw each episode's servo P gain, floor friction and trunk mass (domain "
@@ -270,6 +280,11 @@ class DatagenConfig:
             raise ConfigError(
                 f"training seeds {self.seed}..{self.seed + self.episodes - 1} must lie in "
                 f"[0, {EVAL_SEED_BASE}) (seeds from {EVAL_SEED_BASE} are held out for evaluation)"
+            )
+        if self.mix_beta and (self.handover_model is None or self.aggregation == "handover"):
+            raise ConfigError(
+                "mix_beta blends the PFNN's targets with the expert's labels: it needs "
+                "--handover-model with --aggregation relabel or recover"
             )
         lo, hi = self.handover_steps
         if lo > hi:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robopfnn.controller import TWO_PI
+from robopfnn.errors import ConfigError
 from sim.aggregation.base import (
     EpisodeOutcome,
     PhasedPolicy,
@@ -39,6 +40,13 @@ class RelabelPolicy:
     it would label a state where the PFNN has stalled with the first, tiny step of a start
     from rest, and so teach the stall.
 
+    With ``beta`` > 0 the executed target is the PFNN's moved that fraction of the way to the
+    label (DAgger's mixture of the learner and the expert, Ross et al. 2011, as a blend of
+    targets: a per-step switch between two gait controllers jolts the servos). A young PFNN
+    that falls within a second or two (a slow walk's three-legged sway) yields a second or
+    two of rows an episode; the blend keeps it walking where it drifts, and its states stay
+    near the ones it visits alone as ``beta`` falls over the rounds.
+
     With ``recover``, a PFNN that stalls (the expert's own stuck test on the goal error: less
     than ``stuck_progress_m`` gained over its stuck window) farther than ``min_error_m`` from
     the goal (nearer, the run has already succeeded) hands over: from that step
@@ -55,10 +63,14 @@ class RelabelPolicy:
         expert: RestartableExpert,
         recover: bool = False,
         min_error_m: float = 0.02,
+        beta: float = 0.0,
     ) -> None:
+        if not 0.0 <= beta < 1.0:
+            raise ConfigError(f"mixture beta must be in [0, 1), got {beta}")
         self.controller = controller
         self.expert = expert
         self.recover = recover
+        self.beta = float(beta)
         self.min_error_m = min_error_m
         self.window = expert.stuck_window
         self.labels: list[np.ndarray] = []
@@ -104,6 +116,8 @@ class RelabelPolicy:
             return label
         q_t = np.asarray(self.controller.act(obs), dtype=float)
         self.phase_deltas.append(float((self.controller.phase - p0) % TWO_PI))
+        if self.beta:
+            q_t = q_t + self.beta * (label - q_t)
         self._last_target = q_t
         return q_t
 
@@ -172,7 +186,7 @@ class Relabel:
         cfg: DatagenConfig,
     ) -> RelabelPolicy:
         assert pfnn is not None
-        return RelabelPolicy(pfnn, expert, self.recover, cfg.tolerance_m)
+        return RelabelPolicy(pfnn, expert, self.recover, cfg.tolerance_m, cfg.mix_beta)
 
     def outcome(
         self, seed: int, cfg: DatagenConfig, stage: Stage[Any], res: EpisodeResult, policy: Any

@@ -251,6 +251,28 @@ def test_relabel_executes_the_pfnn_and_labels_every_step_with_the_expert() -> No
         DatagenConfig(aggregation="dagger", handover_model="m.npz")
 
 
+def test_a_mixture_executes_the_pfnn_moved_towards_the_expert() -> None:
+    """DAgger's mixture: with beta 0.25 the executed target is a quarter of the way from the
+    PFNN's (1.0) to the expert's label (2.0); the label stays the expert's and the expert
+    restarts from what was executed."""
+    pfnn, expert = _Phased(1.0), _Counter(2.0)
+    pol = RelabelPolicy(pfnn, expert, beta=0.25)
+    pol.reset(_Obs(np.zeros(2)))
+    outs = [pol.act(_Obs(np.full(2, 0.1 * k))) for k in range(3)]
+    np.testing.assert_allclose(outs, 1.25)
+    np.testing.assert_allclose(np.array(pol.labels), 2.0)
+    np.testing.assert_allclose(expert.reset_at[-1][1], [1.25, 1.25])
+    np.testing.assert_allclose(pol.phase_deltas, 0.5)  # the PFNN's phase runs on its own
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ConfigError, match="beta"):
+            RelabelPolicy(pfnn, expert, beta=bad)
+    with pytest.raises(ConfigError, match="mix_beta"):
+        DatagenConfig(mix_beta=0.5)  # no PFNN to mix
+    with pytest.raises(ConfigError, match="mix_beta"):
+        DatagenConfig(mix_beta=0.5, handover_model="m.npz")  # the handover has no mixture
+    assert DatagenConfig(mix_beta=0.5, handover_model="m.npz", aggregation="relabel").mix_beta
+
+
 def test_relabelled_rows_hold_the_commanded_target_as_the_last_target() -> None:
     from robopfnn.controller import ArmFeatureConfig
 
