@@ -21,6 +21,7 @@ import json
 import os
 import platform
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,6 @@ import numpy as np
 
 from sim.env import Env, EnvConfig
 from sim.legged.dynamics import DynamicsChange
-from sim.legged.scenes import LeggedSceneConfig
 from sim.legged.task import LeggedWalkTask
 
 CONDITIONS: dict[str, tuple[DynamicsChange | None, float, float]] = {
@@ -99,7 +99,8 @@ def main() -> None:
     for name, (change, latency, terrain) in CONDITIONS.items():
         if args.only and name not in args.only:
             continue
-        task = LeggedWalkTask(args.robot, LeggedSceneConfig(terrain_amplitude_m=terrain))
+        scenes = LeggedWalkTask(args.robot).scene_config  # the walker's own, with the terrain
+        task = LeggedWalkTask(args.robot, replace(scenes, terrain_amplitude_m=terrain))
         row: dict[str, Any] = {}
         for controller in ("pfnn", "expert"):
             eps = [

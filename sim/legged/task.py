@@ -1,7 +1,8 @@
 """The legged robots' task: walk the base to a goal on the floor around obstacles.
 
-Scenes from :func:`sim.legged.scenes.legged_scene_from_seed` (3-6 obstacles taller than a step,
-start and goal 2-4 m apart); the route (:class:`sim.legged.route.FloorRoute`, the footprints
+Scenes from :func:`sim.legged.scenes.legged_scene_from_seed`, drawn per walker (the
+quadruped: 3-6 obstacles taller than a step, start and goal 2-4 m apart; the biped: 3-5
+obstacles, 1.5-3 m); the route (:class:`sim.legged.route.FloorRoute`, the footprints
 grown by the robot's half-width plus a margin) is built once per scene and shared by the
 expert's velocity commands, the PFNN's desired trajectory and the video. Observations
 (:class:`LeggedObservation`) hold what a real robot measures: joint encoders, an IMU's
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cache
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
@@ -108,6 +109,7 @@ class Walker:
         fall_up_z: The robot has fallen when its base's up axis' world z drops below this.
         feet_only: Whether any body but the feet on the floor is a fall (else only the base
             and the thighs).
+        scenes: How the robot's scenes are drawn (obstacle count, goal distance, ...).
     """
 
     make_expert: Callable[[mujoco.MjModel, Any, float], GaitExpert]
@@ -117,6 +119,7 @@ class Walker:
     max_yaw_rate: float
     fall_up_z: float = 0.5
     feet_only: bool = False
+    scenes: LeggedSceneConfig = field(default_factory=LeggedSceneConfig)
 
     def period_s(self) -> float:
         """The default gait's cycle [s]."""
@@ -130,7 +133,17 @@ WALKERS: dict[str, Walker] = {
     # the biped's OP3-style walk was tuned at 125 Hz and walks as well at 50 Hz (speed within
     # 1.1 %, turns 0.27 of 0.3 rad/s, no fall; bench_biped_expert --period 0.02): 50 Hz gives
     # the PFNN 30 steps per 0.6 s cycle at 40 % of the 125 Hz cost
-    "biped": Walker(BipedExpert, BipedExpertConfig, 0.02, 0.12, 0.3, 0.85, True),
+    # scenes per issue 20: the goal 1.5-3 m away among 3-5 obstacles
+    "biped": Walker(
+        BipedExpert,
+        BipedExpertConfig,
+        0.02,
+        0.12,
+        0.3,
+        0.85,
+        True,
+        LeggedSceneConfig(n_obstacles=(3, 5), goal_distance=(1.5, 3.0)),
+    ),
 }
 
 
@@ -561,8 +574,8 @@ class LeggedWalkTask(Task[LeggedObservation]):
         scene_config: LeggedSceneConfig | None = None,
         dynamics: DynamicsRanges | None = None,
     ) -> None:
-        """``scene_config``: how scenes are drawn (default: flat floor, the task's route
-        margin); a given one keeps its own terrain and counts, at the task's margin.
+        """``scene_config``: how scenes are drawn (default: the walker's, flat floor); a given
+        one keeps its own terrain and counts, at the task's route margin.
         ``dynamics``: what :meth:`LeggedStage.randomize_dynamics` draws from (default: the
         span of the robustness conditions)."""
         if robot not in WALKERS:
@@ -575,7 +588,7 @@ class LeggedWalkTask(Task[LeggedObservation]):
         self._dynamics = dynamics or DynamicsRanges()
         # every scene has a route at the task's margin
         self.scene_config = replace(
-            scene_config or LeggedSceneConfig(), route_margin_m=ROUTE_MARGIN_M
+            scene_config or self.walker.scenes, route_margin_m=ROUTE_MARGIN_M
         )
 
     def defaults(self) -> dict[str, float]:

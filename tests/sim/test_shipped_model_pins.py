@@ -39,7 +39,7 @@ QUADRUPED_PINNED = {
 
 BIPED_PINNED = {
     # seed: (success, control steps, final error [m]) from the shipped biped model
-    1_000_004: (True, 1217, 0.14826),
+    1_000_004: (True, 998, 0.14846),
 }
 
 

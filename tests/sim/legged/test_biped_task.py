@@ -98,3 +98,18 @@ def test_the_shipped_pfnn_rollout_is_deterministic() -> None:
         runs.append(np.stack(traj))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert not stage.judge(env.data, obs).fell
+
+
+def test_held_out_scenes_follow_the_bipeds_own_distribution() -> None:
+    """Issue 20's scenes: the goal 1.5-3 m from the start among 3-5 obstacles (the
+    quadruped's: 2-4 m among 3-6), each with a route."""
+    for robot, (dlo, dhi), (nlo, nhi) in (("biped", (1.5, 3.0), (3, 5)),
+                                          ("quadruped", (2.0, 4.0), (3, 6))):
+        task = LeggedWalkTask(robot)
+        dist, count = [], []
+        for seed in range(1_000_000, 1_000_060):
+            sc = task.scene(seed)
+            dist.append(float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1])))
+            count.append(len(sc.obstacles))
+        assert dlo <= min(dist) and max(dist) <= dhi and max(dist) - min(dist) > 0.6 * (dhi - dlo)
+        assert nlo == min(count) and max(count) == nhi
