@@ -171,3 +171,16 @@ def test_stand_up_ramps_to_the_start_pose_then_hands_over() -> None:
     assert steps[0] < steps[4] and steps[-1] < steps[4]
     with pytest.raises(ConfigError):
         StandUp(q1, dt=0.0)
+
+
+def test_the_floor_height_is_the_scenes_plane_and_unknown_on_terrain() -> None:
+    from dataclasses import replace
+
+    from sim.deploy import floor_height
+    from sim.legged.task import LeggedWalkTask
+
+    assert floor_height(TASK.stage(TASK.scene(SEED)).model) == 0.0
+    rough = LeggedWalkTask(
+        "quadruped", replace(TASK.scene_config, terrain_amplitude_m=0.02)
+    )
+    assert floor_height(rough.stage(rough.scene(SEED)).model) is None
