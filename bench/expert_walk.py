@@ -57,10 +57,8 @@ class FallCheck:
         return False
 
 
-def foot_contacts(model: mujoco.MjModel, data: mujoco.MjData, feet: list[str]) -> np.ndarray:
-    """Which of the foot geoms ``feet`` touch the floor now, ``(F,)`` bool."""
-    floor = model.geom("floor").id
-    ids = [model.geom(f).id for f in feet]
+def foot_contacts(data: mujoco.MjData, floor: int, ids: list[int]) -> np.ndarray:
+    """Which of the foot geoms ``ids`` touch the ``floor`` geom now, ``(F,)`` bool."""
     out = np.zeros(len(ids), dtype=bool)
     for c in data.contact[: data.ncon]:
         pair = {int(c.geom1), int(c.geom2)}
@@ -83,6 +81,7 @@ def walk(robot: str, base: str, make_expert: Callable[[mujoco.MjModel], Any],
     fall = fall_check(model, float(data.body(base).xpos[2]))
     mass = total_mass(model)
     read = StateReader(model, base)
+    floor, foot_ids = model.geom("floor").id, [model.geom(f).id for f in feet]
     expert = make_expert(model)
     expert.reset(env.state().q)
     expert.command(vx, wz)
@@ -98,7 +97,7 @@ def walk(robot: str, base: str, make_expert: Callable[[mujoco.MjModel], Any],
         env.step(expert.step(read(data)))
         _, _, yaw = quat_to_rpy(data.qpos[3:7])
         yaw_cmd = float(expert.heading_ref)
-        match += float(np.mean(foot_contacts(model, data, feet) == expert.contacts))
+        match += float(np.mean(foot_contacts(data, floor, foot_ids) == expert.contacts))
         if data.time >= WARMUP_S:
             speeds.append(float(data.qvel[:2] @ [math.cos(yaw), math.sin(yaw)]))
             # the free joint's angular velocity is in the base frame: take its world z

@@ -546,6 +546,9 @@ def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None
     free_adr = int(model.jnt_qposadr[free[0]]) if len(free) else 0
     stage.begin(cfg.settings())
     contacts, falls, clearance, error = 0, 0, float("inf"), float("nan")
+    from sim.env import GeomClasses
+
+    classes = GeomClasses(model)
     first_fall: int | None = None
     on_floor: dict[str, int] = {}  # robot geoms on the floor in fall ticks, by name
     for k, q in enumerate(np.atleast_2d(q_rows)):
@@ -558,7 +561,7 @@ def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None
         falls += int(v.fell)
         if v.fell:
             first_fall = k if first_fall is None else first_fall
-            for name in _robot_geoms_on_floor(model, data):
+            for name in set(_robot_geoms_on_floor(model, data, classes)):
                 on_floor[name] = on_floor.get(name, 0) + 1
         clearance = min(clearance, v.clearance_m)
         error = v.error_m
@@ -570,11 +573,9 @@ def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None
             "obstacles": len(scene.obstacles), "scene_seed": scene.seed}
 
 
-def _robot_geoms_on_floor(model: Any, data: Any) -> list[str]:
-    """Names of the robot geoms touching the floor now (what a fall tick shows)."""
-    from sim.env import GeomClasses
-
-    classes = GeomClasses(model)
+def _robot_geoms_on_floor(model: Any, data: Any, classes: Any) -> list[str]:
+    """Names of the robot geoms touching the floor now (what a fall tick shows);
+    ``classes``: the model's ``sim.env.GeomClasses``."""
     names = []
     for i in range(data.ncon):
         c = data.contact[i]

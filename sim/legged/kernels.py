@@ -115,11 +115,16 @@ def route_query(
     for i in range(1, n_head):
         dx, dy = head[i, 0] - head[i - 1, 0], head[i, 1] - head[i - 1, 1]
         lead += math.sqrt(dx * dx + dy * dy)
+    # q . n of every half-plane, once: each segment from q clips against the same values
+    qn = np.empty((n_poly, n_half))
+    for k in range(n_poly):
+        for h in range(n_half):
+            qn[k, h] = qx * normal[k, h, 0] + qy * normal[k, h, 1]
     n_corner = len(corner_dist)
     goal = n_corner
     dx, dy = ends[goal, 0] - qx, ends[goal, 1] - qy
     goal_dist = math.sqrt(dx * dx + dy * dy)
-    if _clear(qx, qy, ends[goal, 0], ends[goal, 1], normal, offset):
+    if _clear(qn, ends[goal, 0], ends[goal, 1], normal, offset):
         return STRAIGHT, n_head, -1, lead + goal_dist
     best, best_cost = -1, math.inf
     for i in range(n_corner):
@@ -130,7 +135,7 @@ def route_query(
         if a * b < -1e-9 * dist:
             continue  # not tangent: no shortest path turns there
         cost = dist + corner_dist[i]
-        if cost < best_cost and _clear(qx, qy, ends[i, 0], ends[i, 1], normal, offset):
+        if cost < best_cost and _clear(qn, ends[i, 0], ends[i, 1], normal, offset):
             best, best_cost = i, cost
     if best < 0:
         return UNREACHABLE, n_head, -1, math.inf
@@ -139,18 +144,19 @@ def route_query(
 
 @_compiled
 def _clear(
-    ax: float, ay: float, bx: float, by: float, normal: np.ndarray, offset: np.ndarray
+    an: np.ndarray, bx: float, by: float, normal: np.ndarray, offset: np.ndarray
 ) -> bool:
     """Whether the segment ``a -> b`` stays out of every polygon's interior (Cyrus-Beck
-    clipping against each polygon's half-planes, as :meth:`FloorRoute._clear`)."""
+    clipping against each polygon's half-planes, as :meth:`FloorRoute._clear`); ``an`` is
+    ``a . normal`` ``(P, H)``."""
     n_poly, n_half = offset.shape
     for k in range(n_poly):
         enter, leave = -math.inf, math.inf
         parallel_out = False
         for h in range(n_half):
             nx, ny = normal[k, h, 0], normal[k, h, 1]
-            na = ax * nx + ay * ny - offset[k, h]
-            nd = (bx * nx + by * ny) - (ax * nx + ay * ny)
+            na = an[k, h] - offset[k, h]
+            nd = (bx * nx + by * ny) - an[k, h]
             if nd < 0:
                 enter = max(enter, -na / nd)
             elif nd > 0:

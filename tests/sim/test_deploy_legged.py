@@ -184,3 +184,13 @@ def test_the_floor_height_is_the_scenes_plane_and_unknown_on_terrain() -> None:
         "quadruped", replace(TASK.scene_config, terrain_amplitude_m=0.02)
     )
     assert floor_height(rough.stage(rough.scene(SEED)).model) is None
+
+
+def test_the_goal_verdict_names_what_touched_the_floor_in_a_fall() -> None:
+    """A base estimate sunk into the floor: every tick a fall, the trunk among the geoms."""
+    scene = TASK.scene(SEED)
+    q = np.tile(np.asarray(scene.q_start), (3, 1))
+    base = np.tile(np.r_[scene.start[0], scene.start[1], 0.02, 1.0, 0.0, 0.0, 0.0], (3, 1))
+    verdict = _goal_verdict(scene, q, base)
+    assert verdict["fall_ticks"] == 3 and verdict["first_fall_tick"] == 0
+    assert verdict["fall_floor_geoms"].get("trunk") == 3 and not verdict["success"]
