@@ -8,7 +8,10 @@ existing folder where a file is meant, lies under a file, cannot be written, has
 nobody can write, or an input that is missing, a folder, empty or garbage. The call, in-process
 (``robopfnn.cli.main``, with the working directory in a fresh sandbox), must
 
-- return exit code 2 within :data:`LIMIT_S`,
+- return exit code 2 without starting the work it was asked for: no simulation step, no
+  training step, no worker pool, no read of standard input (each guarded, see :func:`_guarded`),
+  and within the hang guard :data:`BOUND_S`, a bound far above any refusal's time, not a speed
+  target (refusals are checked by what they must not do, not by how long they take),
 - print exactly one line on stderr, ``robopfnn CMD: error: ...``, naming the flag or the value,
   with no traceback, no progress bar and no numpy repr,
 - leave nothing behind in the sandbox.
@@ -43,8 +46,9 @@ from hypothesis import strategies as st
 
 from robopfnn.cli import main
 
-LIMIT_S = 0.5
-"""Longest a refusal may take [s] (imports are warmed up first)."""
+BOUND_S = 60.0
+"""Hang guard [s]: a refusal still running after it has hung (a bound, not a speed target:
+a refusal on a loaded machine may take any fraction of it)."""
 
 CORES = os.cpu_count() or 1
 
@@ -396,7 +400,12 @@ def with_value(argv: list[str], flag: str, value: str) -> list[str]:
 
 
 class Overrun(BaseException):
-    """The command ran past :data:`LIMIT_S` (a BaseException, so no handler swallows it)."""
+    """The command ran past :data:`BOUND_S` (a BaseException, so no handler swallows it)."""
+
+
+class StartedWork(BaseException):
+    """The command started the work a refusal must not start (a BaseException, so no handler
+    swallows it); its message says which."""
 
 
 @dataclass
@@ -405,6 +414,7 @@ class Outcome:
 
     argv: list[str]
     code: int | None
+    started: str | None
     stderr: str
     seconds: float
     left_behind: list[str]
@@ -413,8 +423,10 @@ class Outcome:
         """What is wrong with this outcome of a bad invocation (empty: all is well); the
         message must contain one of ``names``."""
         out = []
-        if self.code is None:
-            out.append(f"still running after {LIMIT_S} s")
+        if self.started is not None:
+            out.append(f"started {self.started} before refusing")
+        elif self.code is None:
+            out.append(f"still running after {BOUND_S} s (a hang guard, not a speed target)")
         elif self.code != 2:
             out.append(f"exit code {self.code}, not 2")
         lines = self.stderr.strip("\n").split("\n")
@@ -437,10 +449,56 @@ def _tree(root: Path) -> set[str]:
     return {str(p.relative_to(root)) for p in root.rglob("*")}
 
 
+class _NoInput(io.StringIO):
+    """Standard input that a refusal must not read."""
+
+    def read(self, size: int | None = -1) -> str:
+        raise StartedWork("reading standard input")
+
+    def readline(self, size: int | None = -1) -> str:
+        raise StartedWork("reading standard input")
+
+
+@contextlib.contextmanager
+def _guarded() -> Iterator[None]:
+    """Make the starts of real work raise :class:`StartedWork`: a MuJoCo simulation step, a
+    training step, a worker pool, a read of standard input."""
+    import concurrent.futures as cf
+    import sys
+
+    import mujoco
+    import torch
+
+    def refuse(what: str) -> Any:
+        def start(*args: Any, **kwargs: Any) -> Any:
+            raise StartedWork(what)
+
+        return start
+
+    saved = [
+        (mujoco, "mj_step", mujoco.mj_step),
+        (torch.optim.Optimizer, "step", torch.optim.Optimizer.step),
+        (torch.optim.AdamW, "step", torch.optim.AdamW.step),
+        (cf.ProcessPoolExecutor, "__init__", cf.ProcessPoolExecutor.__init__),
+        (sys, "stdin", sys.stdin),
+    ]
+    mujoco.mj_step = refuse("a simulation step (mujoco.mj_step)")
+    torch.optim.Optimizer.step = refuse("a training step")  # type: ignore[method-assign]
+    torch.optim.AdamW.step = refuse("a training step")  # type: ignore[method-assign]
+    cf.ProcessPoolExecutor.__init__ = refuse("a worker pool")  # type: ignore[method-assign]
+    sys.stdin = _NoInput()
+    try:
+        yield
+    finally:
+        for owner, name, value in saved:
+            setattr(owner, name, value)
+
+
 @contextlib.contextmanager
 def _isolated(sandbox: Path) -> Iterator[io.StringIO]:
     """cwd in ``sandbox``, stdout dropped, stderr (and log records) captured, signal handlers
-    (mock-rig installs its own) and the root logger restored, a timer at :data:`LIMIT_S`."""
+    (mock-rig installs its own) and the root logger restored, a timer at :data:`BOUND_S`, the
+    work a refusal must not start guarded (:func:`_guarded`)."""
     err = io.StringIO()
     handler = logging.StreamHandler(err)
     handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
@@ -460,9 +518,13 @@ def _isolated(sandbox: Path) -> Iterator[io.StringIO]:
     os.chdir(sandbox)
     signal.signal(signal.SIGALRM, overrun)
     # repeats: an Overrun raised inside a callback (a weakref's) is lost, the next one is not
-    signal.setitimer(signal.ITIMER_REAL, LIMIT_S, 0.1)
+    signal.setitimer(signal.ITIMER_REAL, BOUND_S, 0.1)
     try:
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        with (
+            contextlib.redirect_stdout(io.StringIO()),
+            contextlib.redirect_stderr(err),
+            _guarded(),
+        ):
             yield err
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
@@ -477,11 +539,14 @@ def invoke(argv: list[str], sandbox: Path) -> Outcome:
     before = _tree(sandbox)
     t0 = time.perf_counter()
     code: int | None = None
+    started: str | None = None
     with _isolated(sandbox) as err:
         try:
             code = main(argv)
         except Overrun:
             code = None
+        except StartedWork as exc:
+            started = str(exc)
         except SystemExit as exc:  # pragma: no cover - main must not exit
             code = exc.code if isinstance(exc.code, int) else -1
             err.write("SystemExit escaped main\n")
@@ -490,7 +555,7 @@ def invoke(argv: list[str], sandbox: Path) -> Outcome:
             err.write(f"Traceback (escaped main): {type(exc).__name__}: {exc}\n")
     seconds = time.perf_counter() - t0
     left = sorted(_tree(sandbox) - before)
-    return Outcome(argv, code, err.getvalue(), seconds, left)
+    return Outcome(argv, code, started, err.getvalue(), seconds, left)
 
 
 def run_case(
@@ -516,8 +581,8 @@ def names_for(flag: str, value: str) -> tuple[str, ...]:
 
 
 def warm_imports() -> None:
-    """Import what the commands' handlers import, once, so that :data:`LIMIT_S` measures the
-    command and not the first import of torch or mujoco."""
+    """Import what the commands' handlers import, once, so that the cases spend their time in
+    the commands and not in the first import of torch or mujoco."""
     import importlib
 
     for name in (
@@ -546,8 +611,7 @@ COUNT = {"invocations": 0, "cases": 0}
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
-    """The tiny inputs, and every command's heavy imports done once (so the time bound
-    measures the command, not the import)."""
+    """The tiny inputs, and every command's heavy imports done once."""
     warm_imports()
     return make_inputs(tmp_path_factory.mktemp("fuzz-inputs"))
 
@@ -695,3 +759,24 @@ def test_zz_enough_invocations() -> None:
     if COUNT["cases"] < len(all_cases()) - len(NOT_RUN):
         pytest.skip("only some cases ran")
     assert COUNT["invocations"] >= 300, COUNT
+
+
+@pytest.mark.parametrize(
+    ("command", "work"),
+    [
+        ("stand", "a simulation step (mujoco.mj_step)"),
+        ("train", "a training step"),
+        ("datagen", "a worker pool"),
+    ],
+)
+def test_the_guard_stops_a_valid_command_at_the_start_of_its_work(
+    inputs: Inputs, tmp_path: Path, command: str, work: str
+) -> None:
+    """The guards that the refusals are checked with can fail: a valid command is stopped at
+    the first step of its work and reported so."""
+    argv = [inputs.subst(t) for t in BASE[command]]
+    if command == "datagen":
+        argv = [*argv[: argv.index("--workers") + 1], "2", *argv[argv.index("--workers") + 2 :]]
+    outcome = invoke(argv, tmp_path)
+    assert outcome.started == work
+    assert f"started {work} before refusing" in outcome.problems((command,))

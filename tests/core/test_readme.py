@@ -20,8 +20,14 @@ def test_quick_start_is_two_commands_and_ci_runs_its_test_command() -> None:
     assert "robopfnn " in main_job
     test_command = tests.split("&&")[-1].strip()
     assert "pytest" in test_command
-    ci = (REPO / ".ci" / "run").read_text().splitlines()
-    assert test_command in [ln.strip() for ln in ci], f"{test_command!r} not run by .ci/run"
+    ci = [ln.strip() for ln in (REPO / ".ci" / "run").read_text().splitlines()]
+    assert test_command in ci, f"{test_command!r} not run by .ci/run"
+    # and it installs what CI installs: the exact versions of the constraints file
+    setup = tests.split("&&")[0].split()
+    assert setup[:2] == ["pip", "install"] and "-c" in setup, setup
+    assert (REPO / setup[setup.index("-c") + 1]).is_file()
+    installs = [ln.split()[5:] for ln in ci if ln.startswith("python -m pip install -q ")]
+    assert setup[2:] in installs, f"{' '.join(setup)!r} is not how .ci/run installs"
 
 
 def test_library_names_the_readme_gives_import() -> None:

@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 import sim.gym_env  # noqa: E402
 from sim.arm_task import ArmReachTask  # noqa: E402
 from sim.rollout import RolloutConfig, run_episode  # noqa: E402
+from sim.task import task_for  # noqa: E402
 
 
 def test_arm_reach_passes_gymnasiums_checker() -> None:
@@ -54,15 +55,21 @@ def test_the_expert_on_the_gym_interface_matches_the_rollout() -> None:
     np.testing.assert_allclose(info["verdict"]["error_m"], res.final_error_m, atol=1e-12)
 
 
-def test_quadruped_walk_env_and_its_pfnn_policy() -> None:
+def test_quadruped_walk_env_and_its_pfnn_policy_match_the_rollout() -> None:
+    seed = 1_000_003
     env = gymnasium.make("robopfnn/QuadrupedWalk-v0")
     check_env(env.unwrapped, skip_render_check=True)
-    obs, _ = env.reset(seed=1_000_003)
+    obs, _ = env.reset(seed=seed)
     assert {"x", "pose", "state_q", "state_gyro", "fan"} <= set(obs)
     policy = sim.gym_env.pfnn_policy(env)
     steps, done, trunc, info = 0, False, False, {}
     while not (done or trunc):
         obs, _, done, trunc, info = env.step(policy(obs))
         steps += 1
-    # the shipped model's pinned rollout on this scene (tests/sim/test_shipped_model_pins.py)
-    assert info["reached"] and not info["verdict"]["fell"] and steps == 712
+    # the same episode as the rollout's (whose outcome is pinned in test_shipped_model_pins.py)
+    task = task_for("quadruped")
+    scene = task.scene(seed)
+    stage = task.stage(scene)
+    res = run_episode(scene, stage.pfnn(), task.rollout_config(), stage=stage)
+    assert info["reached"] and not info["verdict"]["fell"]
+    assert (info["reached"], steps) == (res.reached, res.steps)

@@ -1,61 +1,43 @@
 """The shipped models' outcomes on a few held-out scenes, pinned.
 
-The figures are those ``robopfnn evaluate --robot arm --episodes 100`` reports for these seeds
-(two successes, two failures), so a refactoring of the rollout, the task seam or the
-controller that changes any episode shows here, not only in a full evaluation.
+The figures are those ``robopfnn evaluate`` reports for these seeds (for the arm two successes
+and a failure), so a refactoring of the rollout, the task seam or the controller that changes any
+episode shows here, not only in a full evaluation. A closed loop is chaotic: a new MuJoCo or numpy
+release moves an episode by a few steps, so each outcome is held exactly only under the versions
+it was taken with (``tests/pins.json``) and within the bands below under any other.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
-from sim.arm_task import ArmReachTask
-from sim.rollout import RolloutConfig, run_episode
+from sim.rollout import run_episode
+from sim.task import task_for
 
-PINNED = {
-    # seed: (success, control steps, final error [m], rounded as the report rounds it)
-    1_000_000: (True, 95, 0.01879),
-    1_000_003: (True, 50, 0.01989),
-    1_000_006: (False, 250, 0.15659),
+SEEDS = {
+    "arm": (1_000_000, 1_000_003, 1_000_006),
+    "quadruped": (1_000_003, 1_000_017),
+    "biped": (1_000_004,),
 }
 
-
-@pytest.mark.parametrize("seed", sorted(PINNED))
-def test_shipped_model_outcome_is_pinned(seed: int) -> None:
-    task = ArmReachTask()
-    scene = task.scene(seed)
-    stage = task.stage(scene)
-    res = run_episode(scene, stage.pfnn(), RolloutConfig(), stage=stage)
-    s = res.summary()
-    assert (s["success"], s["steps"], s["final_error_m"]) == PINNED[seed]
-
-
-QUADRUPED_PINNED = {
-    # seed: (success, control steps, final error [m]) from the shipped quadruped model
-    1_000_003: (True, 712, 0.14857),
-    1_000_017: (True, 1057, 0.14713),
-}
-
-
-BIPED_PINNED = {
-    # seed: (success, control steps, final error [m]) from the shipped biped model
-    1_000_004: (True, 998, 0.14846),
-}
+BAND = {"final_error_m": 0.03}
+REL_BAND = {"steps": 0.1}
+"""Under other versions: success, fall and contacts as pinned; the final error within 3 cm and
+the control steps within 10 % (MuJoCo 4.0.1 to 4.2.0 moved the quadruped's 1,057-step walk on
+scene 1,000,017 by 43 steps, 4 %)."""
 
 
 @pytest.mark.parametrize(
-    ("robot", "seed"),
-    [("quadruped", s) for s in sorted(QUADRUPED_PINNED)]
-    + [("biped", s) for s in sorted(BIPED_PINNED)],
+    ("robot", "seed"), [(robot, seed) for robot, seeds in SEEDS.items() for seed in seeds]
 )
-def test_shipped_legged_outcome_is_pinned(robot: str, seed: int) -> None:
-    from sim.task import task_for
-
-    pinned = {"quadruped": QUADRUPED_PINNED, "biped": BIPED_PINNED}[robot]
+def test_shipped_model_outcome_is_pinned(robot: str, seed: int, pins: Any) -> None:
     task = task_for(robot)
     scene = task.scene(seed)
     stage = task.stage(scene)
-    res = run_episode(scene, stage.pfnn(), task.rollout_config(), stage=stage)
-    s = res.summary()
-    assert (s["success"], s["steps"], s["final_error_m"]) == pinned[seed]
-    assert not s["fell"]
+    s = run_episode(scene, stage.pfnn(), task.rollout_config(), stage=stage).summary()
+    outcome = {k: s[k] for k in ("success", "steps", "final_error_m", "collisions")}
+    if "fell" in s:
+        outcome["fell"] = s["fell"]
+    pins.check(f"shipped-{robot}-{seed}", outcome, BAND, REL_BAND)
