@@ -20,7 +20,7 @@ Input vector (``arm_input_layout``), all positions in the robot base frame [m]:
   the original's gamepad-blended future trajectory). With ``guide="straight"`` the points lie
   on the straight path to the goal (:func:`future_trajectory`); with ``guide="field"`` they
   come from a route around the obstacles that the caller passes in as a :data:`FutureFn`
-  (``sim.guide.GuideField.future``), and the group is named ``guide_future`` so a model file
+  (``sim.arm.guide.GuideField.future``), and the group is named ``guide_future`` so a model file
   says which one it was trained with;
 - ``obst_dist``, ``obst_dir``: per link, distance [m] and unit direction to the nearest obstacle;
 - ``obst_point`` (models built with ``link_points``): per link, the link's point nearest to
@@ -266,7 +266,9 @@ class ArmInputBuilder:
     ) -> None:
         self.cfg = cfg or ArmFeatureConfig()
         if future_fn is None and self.cfg.guide == "field":
-            raise ConfigError("a 'field' guide needs its future_fn (sim.guide.GuideField.future)")
+            raise ConfigError(
+                "a 'field' guide needs its future_fn (sim.arm.guide.GuideField.future)"
+            )
         self.future_fn: FutureFn = future_fn or future_trajectory
         self.n_joints = n_joints
         self.n_links = n_links

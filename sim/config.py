@@ -68,7 +68,7 @@ class ExpertConfig:
         via_clearance_m: Height of via points above the highest obstacle [m].
         max_via_height: Highest via point [m].
         clearance_distance: Link-obstacle distance below which the soft clearance task
-            (:class:`sim.clearance.ClearanceTask`) pushes a link away [m].
+            (:class:`sim.arm.clearance.ClearanceTask`) pushes a link away [m].
         clearance_cost: Weight of that task per link (0: off, the hard limit alone). With it
             the expert spends 12 % of its steps within 3.5 cm of an obstacle instead of 31 %
             (100 held-out scenes, same success and fallbacks), and the PFNNs trained on its
@@ -169,7 +169,7 @@ class DatagenConfig:
             :class:`robopfnn.controller.ArmFeatureConfig`).
         handover_model: A PFNN model file for data aggregation (``aggregation``).
         handover_steps: Inclusive range of the handover step.
-        expert: The expert's tuning (arm: :class:`sim.expert.ExpertConfig`).
+        expert: The expert's tuning (arm: :class:`sim.arm.expert.ExpertConfig`).
         handover_clearance_m: If > 0, hand over earlier, at the first step (from the lower
             end of ``handover_steps``) where the robot comes closer than this to an obstacle:
             the aggregated data then concentrates on the states where the PFNN is about to

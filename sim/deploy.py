@@ -22,7 +22,7 @@ import numpy as np
 
 from hardware.opencr import ImuReading, quat_to_rpy, rpy_to_quat
 from robopfnn.errors import ConfigError
-from sim.goals import scene_for_goal
+from sim.arm.goals import scene_for_goal
 from sim.robot import OBSTACLE_GROUP
 from sim.task import Policy, Stage, task_for
 

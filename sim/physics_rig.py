@@ -30,7 +30,7 @@ from hardware.opencr import ImuReading, quat_to_rpy
 from robopfnn.errors import ConfigError, SimulationError
 from sim.legged.scenes import LeggedScene, compile_legged_scene
 from sim.robot import actuated_joint_names, home_key_id, load_model
-from sim.scenes import Scene, compile_scene
+from sim.scene import Scene, compile_scene
 
 
 class PhysicsPlant:

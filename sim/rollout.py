@@ -28,7 +28,7 @@ import numpy as np
 
 from sim.config import RolloutConfig
 from sim.env import Env, EnvConfig
-from sim.scenes import Scene, SpecFactory, compile_scene
+from sim.scene import Scene, SpecFactory, compile_scene
 from sim.task import Policy, Stage, Task, Verdict, task_for
 
 __all__ = ["EpisodeResult", "FrameHook", "RolloutConfig", "run_episode"]

@@ -35,7 +35,7 @@ from sim.config import EpisodeSettings, Mode
 
 if TYPE_CHECKING:
     from sim.config import RolloutConfig
-from sim.scenes import Scene
+from sim.scene import Scene
 
 ObsT = TypeVar("ObsT")
 ObsT_contra = TypeVar("ObsT_contra", contravariant=True)
@@ -327,5 +327,5 @@ def task_robots() -> tuple[str, ...]:
 
 
 def _load_builtin() -> None:
-    import sim.arm_task
+    import sim.arm.task
     import sim.legged.task  # noqa: F401

@@ -52,13 +52,13 @@ if TYPE_CHECKING:
     import numpy as np
 
     from hardware.servo_map import ServoMap
-    from sim.scenes import Scene
+    from sim.scene import Scene
 
 log = logging.getLogger(__name__)
 
 MAX_SEED = 2**32 - 1
 MAX_OBSTACLES = 12
-"""What :func:`sim.goals.scene_for_goal` takes."""
+"""What :func:`sim.arm.goals.scene_for_goal` takes."""
 
 
 @dataclass(frozen=True)
@@ -394,7 +394,7 @@ def _scene(robot: str, goal_text: str | None, flags: SceneFlags) -> Scene | None
     the task's scene S (``rollout --seed S``), ``--goal`` the goal among ``--obstacles``
     random obstacles of ``--seed`` (``rollout --goal ... --obstacles N --seed S``); None when
     neither is given."""
-    from sim.goals import parse_goal, scene_for_goal
+    from sim.arm.goals import parse_goal, scene_for_goal
     from sim.task import task_for
 
     if flags.scene_seed is not None:

@@ -138,8 +138,8 @@ def _datagen(args: argparse.Namespace) -> int:
     from robopfnn.controller import ArmFeatureConfig
     from robopfnn.dataset import Dataset
     from robopfnn.params import from_args
+    from sim.arm.expert import ExpertConfig
     from sim.datagen import DatagenConfig, generate
-    from sim.expert import ExpertConfig
 
     arm: dict[str, Any] = {}
     if args.robot == "arm":
@@ -191,12 +191,12 @@ def _check_model_file(path: Path, robot: str) -> None:
 def _rollout_scene(args: argparse.Namespace, task: Any) -> Any:
     """The scene: ``--seed`` alone is the task's scene of that seed (as datagen and evaluate
     draw it); otherwise the goal (or the default one) among ``--obstacles``."""
-    from sim.goals import parse_goal, scene_for_goal
+    from sim.arm.goals import parse_goal, scene_for_goal
 
     if args.goal is None and args.obstacles is None and args.seed is not None:
         return task.scene(args.seed)
     if args.robot != "arm":
-        from sim.goals import DEFAULT_SCENE_SEED
+        from sim.arm.goals import DEFAULT_SCENE_SEED
 
         if args.goal is not None or args.obstacles is not None:
             raise ConfigError(

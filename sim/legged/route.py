@@ -31,7 +31,7 @@ from scipy.sparse.csgraph import dijkstra
 from robopfnn.errors import ConfigError
 from sim import robot as robotlib
 from sim.legged import kernels
-from sim.scenes import Obstacle, Scene
+from sim.scene import Obstacle, Scene
 
 _EPS = 1e-7  # [m] polygons are shrunk by this for the "enters the interior" tests
 
@@ -166,7 +166,7 @@ class FloorRoute:
     """Shortest floor path to one goal around the grown obstacle footprints of one scene.
 
     Args:
-        scene: A :class:`sim.scenes.Scene` (obstacles and goal from it) or a compiled scene
+        scene: A :class:`sim.scene.Scene` (obstacles and goal from it) or a compiled scene
             model (obstacle geoms of group :data:`sim.robot.OBSTACLE_GROUP`, the goal body).
         robot_half_width: The robot's half-width [m].
         margin: Extra clearance [m]; footprints grow by ``robot_half_width + margin``.

@@ -9,11 +9,11 @@ goal, and an obstacle that would cut the goal off (no :class:`sim.legged.route.F
 left) is drawn again. Optionally the floor carries a gentle height field (:class:`Terrain`, a
 few long sine waves that fade to zero at its border so it meets the floor plane without a step).
 
-A :class:`LeggedScene` is a :class:`sim.scenes.Scene` (goal = a world point on the floor,
+A :class:`LeggedScene` is a :class:`sim.scene.Scene` (goal = a world point on the floor,
 ``q_start`` = the home joints in actuator order) plus the start pose of the free base and the
-terrain, so the arm's tools (:func:`sim.scenes.build_spec`, JSON) take it as it is;
+terrain, so the arm's tools (:func:`sim.scene.build_spec`, JSON) take it as it is;
 :func:`build_legged_spec` adds the terrain and places the free joint at the start, and
-:func:`save_legged_mjcf` / :func:`sim.scenes.load_mjcf` round-trip it through MJCF.
+:func:`save_legged_mjcf` / :func:`sim.scene.load_mjcf` round-trip it through MJCF.
 
 Seeds from :data:`sim.datagen.EVAL_SEED_BASE` on are held out for evaluation, as for the arm.
 """
@@ -32,7 +32,7 @@ import numpy as np
 from robopfnn.errors import ConfigError, FileFormatError
 from sim import robot as robotlib
 from sim.legged.route import FloorRoute, obstacle_footprint
-from sim.scenes import Obstacle, Scene, SpecFactory, build_spec, default_spec_factory
+from sim.scene import Obstacle, Scene, SpecFactory, build_spec, default_spec_factory
 
 TERRAIN_HFIELD = "terrain"
 """Name of the height-field asset and geom of a scene with terrain."""
@@ -102,7 +102,7 @@ class Terrain:
 
 @dataclass(frozen=True)
 class LeggedScene(Scene):
-    """A :class:`sim.scenes.Scene` for a floating-base robot.
+    """A :class:`sim.scene.Scene` for a floating-base robot.
 
     Attributes:
         start: Start pose of the base on the floor ``(x, y, yaw)`` [m, m, rad]; the base keeps
@@ -489,7 +489,7 @@ def save_legged_mjcf(
     scene: LeggedScene, path: str | Path, factory: SpecFactory | None = None
 ) -> Path:
     """Write ``scene`` as one MJCF file with the scene JSON beside it (``.json``); load the
-    model back with :func:`sim.scenes.load_mjcf` and the scene with
+    model back with :func:`sim.scene.load_mjcf` and the scene with
     :func:`load_legged_scene_json`."""
     path = Path(path)
     spec = build_legged_spec(scene, (factory or default_spec_factory(scene.robot))())

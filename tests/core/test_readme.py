@@ -31,14 +31,13 @@ def test_quick_start_is_two_commands_and_ci_runs_its_test_command() -> None:
 
 
 def test_library_names_the_readme_gives_import() -> None:
-    """Every dotted ``robopfnn.module.name`` in the README resolves (old flat module names
-    such as ``robopfnn.bvh`` import through the alias of :mod:`robopfnn`)."""
+    """Every dotted ``robopfnn.module.name`` in the README resolves, by its real module."""
     import importlib
 
     text = (REPO / "README.md").read_text()
     # module.name pairs (two parts after robopfnn; `robopfnn.json` is a file name)
     names = set(re.findall(r"`(robopfnn(?:\.[a-z_]+){2,})[.(`/]", text))
-    assert {"robopfnn.bvh.read_bvh", "robopfnn.clip.load_clip"} <= names, names
+    assert {"robopfnn.motion.bvh.read_bvh", "robopfnn.motion.clip.load_clip"} <= names, names
     for dotted in sorted(names):
         parts = dotted.split(".")
         for cut in range(len(parts), 0, -1):

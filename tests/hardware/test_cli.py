@@ -169,7 +169,7 @@ def test_deploy_goal_feeds_measured_state_back(arm_map: ServoMap, tmp_path: Path
     judged from the measured joints, says the goal was reached."""
     import sim.deploy
     from robopfnn.cli import main
-    from sim.goals import scene_for_goal
+    from sim.arm.goals import scene_for_goal
 
     scene = scene_for_goal("arm", [0.2, 0.1, 0.3], obstacles=2, seed=4)
     q_goal = np.asarray(scene.q_goal)

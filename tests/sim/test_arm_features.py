@@ -6,14 +6,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.arm_features import (
+from sim.arm.features import (
     arm_feature_spec,
     ee_position,
     goal_offset,
     link_obstacle_features,
     link_obstacle_geometry,
 )
-from sim.arm_task import observe_data
+from sim.arm.task import observe_data
 from sim.env import Env
 
 
@@ -147,8 +147,9 @@ def test_observation_reads_measured_state() -> None:
 def test_link_distance_jacobian_matches_finite_differences() -> None:
     import mujoco
 
-    from sim.arm_features import arm_feature_spec, link_distance_jacobian, link_obstacle_geometry
-    from sim.scenes import compile_scene, scene_from_seed
+    from sim.arm.features import arm_feature_spec, link_distance_jacobian, link_obstacle_geometry
+    from sim.arm.scenes import scene_from_seed
+    from sim.scene import compile_scene
 
     model = compile_scene(scene_from_seed("arm", 1_000_004))
     data = mujoco.MjData(model)

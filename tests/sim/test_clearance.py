@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError
-from sim.arm_features import link_obstacle_geometry
-from sim.clearance import ClearanceTask
-from sim.scenes import compile_scene, scene_from_seed
+from sim.arm.clearance import ClearanceTask
+from sim.arm.features import link_obstacle_geometry
+from sim.arm.scenes import scene_from_seed
+from sim.scene import compile_scene
 
 DIST = 0.06
 

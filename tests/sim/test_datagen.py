@@ -10,7 +10,7 @@ from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError
 from sim.aggregation.handover import HandoverPolicy
 from sim.aggregation.relabel import RelabelPolicy
-from sim.arm_task import episode_rows
+from sim.arm.task import episode_rows
 from sim.datagen import EVAL_SEED_BASE, DatagenConfig, merge
 
 
@@ -160,8 +160,8 @@ def test_episode_rows_label_targets_relative_to_measurement() -> None:
 
 def test_episode_rows_carry_the_scenes_goal_posture() -> None:
     from robopfnn.controller import ArmFeatureConfig
+    from sim.arm.scenes import SceneConfig, scene_from_seed
     from sim.datagen import run_datagen_episode
-    from sim.scenes import SceneConfig, scene_from_seed
 
     assert not DatagenConfig().features.goal_posture
     cfg = DatagenConfig(
@@ -170,8 +170,8 @@ def test_episode_rows_carry_the_scenes_goal_posture() -> None:
     out = run_datagen_episode(5, cfg)
     assert out.ok and out.X is not None
     scene = scene_from_seed("arm", 5, SceneConfig(start_noise_rad=cfg.start_noise_rad))
-    from sim.arm_features import arm_feature_spec
-    from sim.scenes import compile_scene
+    from sim.arm.features import arm_feature_spec
+    from sim.scene import compile_scene
 
     n_links = arm_feature_spec(compile_scene(scene)).n_links
     lay = arm_input_layout(7, n_links, cfg.features)
@@ -198,8 +198,8 @@ def test_link_jacobian_rows_hold_the_distance_gradients() -> None:
 
 
 def test_the_experts_tuning_reaches_the_episodes() -> None:
+    from sim.arm.expert import ExpertConfig
     from sim.datagen import run_datagen_episode
-    from sim.expert import ExpertConfig
 
     # seed 3's scene has obstacles near the route: with and without the soft clearance task
     # the expert moves differently, and the default is the task switched on

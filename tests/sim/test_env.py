@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError, SimulationError
-from sim.arm_task import ArmExpertPolicy, ArmReachTask
+from sim.arm.scenes import scene_from_seed
+from sim.arm.task import ArmExpertPolicy, ArmReachTask
 from sim.env import Env, EnvConfig, substeps_for
 from sim.robot import load_model
 from sim.rollout import RolloutConfig, run_episode
-from sim.scenes import Scene, compile_scene, scene_from_seed
+from sim.scene import Scene, compile_scene
 
 # A one-joint pendulum with a position servo, a floor, an obstacle (group 1) and a second link
 # that can fold onto the base: every contact class in a few lines.

@@ -7,11 +7,12 @@ import itertools
 import numpy as np
 import pytest
 
-from sim.arm_task import ArmExpertPolicy as ExpertPolicy
-from sim.expert import Expert, solve_position_ik
-from sim.planner import JointPlanner
+from sim.arm.expert import Expert, solve_position_ik
+from sim.arm.planner import JointPlanner
+from sim.arm.scenes import scene_from_seed
+from sim.arm.task import ArmExpertPolicy as ExpertPolicy
 from sim.rollout import RolloutConfig, run_episode
-from sim.scenes import Obstacle, Scene, compile_scene, scene_from_seed
+from sim.scene import Obstacle, Scene, compile_scene
 
 
 def test_expert_reaches_within_limits_and_smoothly() -> None:
@@ -100,7 +101,7 @@ def _stall(expert: Expert, q: np.ndarray) -> None:
 
 @pytest.mark.parametrize("witness_first", [True, False])
 def test_fallback_order_starts_with_the_witness_posture_by_default(witness_first: bool) -> None:
-    from sim.expert import ExpertConfig
+    from sim.arm.expert import ExpertConfig
 
     scene = scene_from_seed("arm", 1_000_004)
     model = compile_scene(scene)

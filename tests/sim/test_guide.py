@@ -13,11 +13,12 @@ from robopfnn.controller import (
     future_trajectory,
 )
 from robopfnn.errors import ConfigError
-from sim.arm_task import ArmExpertPolicy as ExpertPolicy
-from sim.expert import Expert
-from sim.guide import GuideConfig, GuideField, _geom_sdf
+from sim.arm.expert import Expert
+from sim.arm.guide import GuideConfig, GuideField, _geom_sdf
+from sim.arm.scenes import scene_from_seed
+from sim.arm.task import ArmExpertPolicy as ExpertPolicy
 from sim.rollout import RolloutConfig, run_episode
-from sim.scenes import Obstacle, Scene, compile_scene, scene_from_seed
+from sim.scene import Obstacle, Scene, compile_scene
 
 HOME_EE = np.array([0.0, 0.0, 0.457])
 

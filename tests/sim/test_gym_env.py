@@ -11,7 +11,7 @@ gymnasium = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import sim.gym_env  # noqa: E402
-from sim.arm_task import ArmReachTask  # noqa: E402
+from sim.arm.task import ArmReachTask  # noqa: E402
 from sim.rollout import RolloutConfig, run_episode  # noqa: E402
 from sim.task import task_for  # noqa: E402
 

@@ -11,8 +11,8 @@ import pytest
 from robopfnn.cli import main
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError
+from sim.arm.goals import default_scene, parse_goal, scene_for_goal
 from sim.datagen import DatagenConfig, EpisodeOutcome, generate
-from sim.goals import default_scene, parse_goal, scene_for_goal
 
 KEYS = ("reached", "time_s", "final_error_m", "min_clearance_m", "collisions", "seed")
 
@@ -88,9 +88,9 @@ def test_expert_rollout_writes_a_video(tmp_path: Path) -> None:
 def test_video_overlay_draws_the_route_in_blue() -> None:
     import mujoco
 
-    from sim.guide import GuideField
+    from sim.arm.guide import GuideField
     from sim.render import VideoRecorder
-    from sim.scenes import compile_scene
+    from sim.scene import compile_scene
 
     model = compile_scene(default_scene())
     data = mujoco.MjData(model)
@@ -176,11 +176,11 @@ def test_a_goal_posture_model_gets_the_scenes_witness_or_an_ik_posture(tmp_path:
     tiny_model = tmp_path / "gp.npz"
     save_model(train(ds, cfg, tmp_path / "run"), tiny_model)
 
-    from sim.arm_features import arm_feature_spec
-    from sim.arm_task import observe_data
-    from sim.pfnn_policy import goal_witness, load_arm_controller
+    from sim.arm.features import arm_feature_spec
+    from sim.arm.policy import goal_witness, load_arm_controller
+    from sim.arm.task import observe_data
     from sim.robot import EE_SITE, GOAL_SITE, reset_home
-    from sim.scenes import compile_scene
+    from sim.scene import compile_scene
 
     scene = scene_for_goal("arm", np.array([0.15, 0.1, 0.2]), obstacles=2, seed=4)
     model = compile_scene(scene)
@@ -264,7 +264,7 @@ def test_the_relabelling_expert_reproduces_its_own_commands() -> None:
     """Restarted every step from the arm's state, the expert gives the targets it gives when
     it drives itself (direct mode: the restart keeps what its next step depends on)."""
     from sim.aggregation.relabel import RelabelPolicy
-    from sim.arm_task import ArmExpertPolicy, ArmReachTask
+    from sim.arm.task import ArmExpertPolicy, ArmReachTask
     from sim.rollout import RolloutConfig, run_episode
 
     class Driver:  # the expert as the "PFNN" that drives

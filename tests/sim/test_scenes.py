@@ -9,18 +9,10 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError
+from sim.arm.scenes import SceneConfig, scene_from_seed
 from sim.env import GeomClasses
 from sim.robot import EE_SITE, OBSTACLE_GROUP
-from sim.scenes import (
-    Obstacle,
-    Scene,
-    SceneConfig,
-    compile_scene,
-    load_mjcf,
-    load_scene_json,
-    save_mjcf,
-    scene_from_seed,
-)
+from sim.scene import Obstacle, Scene, compile_scene, load_mjcf, load_scene_json, save_mjcf
 
 SEEDS = range(1_000_000, 1_000_006)
 

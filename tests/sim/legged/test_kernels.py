@@ -56,7 +56,7 @@ def test_route_queries_equal_the_numpy_route(seed: int, monkeypatch: pytest.Monk
 
 
 def test_route_without_obstacles_is_straight(monkeypatch: pytest.MonkeyPatch) -> None:
-    from sim.scenes import Scene
+    from sim.scene import Scene
 
     route = FloorRoute(Scene("quadruped", (), (2.0, 1.0, 0.0), ()), 0.1, 0.05)
     (pts, length), (pts0, length0) = both(monkeypatch, route._route, np.array([-1.0, 0.0]))

@@ -36,7 +36,7 @@ from sim.legged.scenes import (
     compile_legged_scene,
     legged_scene_from_seed,
 )
-from sim.scenes import Obstacle
+from sim.scene import Obstacle
 
 INFO = robotlib.robot_info("quadruped")
 CFG = LeggedFeatureConfig()

@@ -24,7 +24,7 @@ from sim.legged.scenes import (
     robot_footprint,
     save_legged_mjcf,
 )
-from sim.scenes import load_mjcf
+from sim.scene import load_mjcf
 
 EVAL_SEED_BASE = 1_000_000  # seeds from here on are held out for evaluation (sim)
 SEEDS = [0, 1, 2, 3, 4, 5, 6, 7, EVAL_SEED_BASE, EVAL_SEED_BASE + 1]

@@ -15,7 +15,7 @@ from sim.legged.gait import trot, walk
 from sim.legged.mirror import Mirror, joint_mirror, phase_shift
 from sim.legged.scenes import LeggedScene, compile_legged_scene
 from sim.legged.task import LeggedWalkTask
-from sim.scenes import Obstacle
+from sim.scene import Obstacle
 
 TASK = LeggedWalkTask("quadruped")
 FEET = ("fl_foot", "fr_foot", "hl_foot", "hr_foot")

@@ -11,7 +11,7 @@ import pytest
 from robopfnn.errors import ConfigError
 from sim.legged.route import FloorRoute, RouteConfig, obstacle_footprint
 from sim.legged.scenes import LeggedScene, compile_legged_scene, legged_scene_from_seed
-from sim.scenes import Obstacle, Scene
+from sim.scene import Obstacle, Scene
 
 HALF_WIDTH = 0.10
 MARGIN = 0.05

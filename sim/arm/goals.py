@@ -12,7 +12,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from robopfnn.errors import ConfigError
-from sim.scenes import Scene, SceneConfig, compile_scene, random_scene, scene_from_seed
+from sim.arm.scenes import SceneConfig, random_scene, scene_from_seed
+from sim.scene import Scene, compile_scene
 
 DEFAULT_SCENE_SEED = 2_000_004
 """Seed of the built-in default scene (outside the training and evaluation seed ranges;
@@ -60,7 +61,7 @@ def scene_for_goal(
     Raises:
         ConfigError: malformed, unreachable or obstructed goal, or a bad obstacle count.
     """
-    from sim.expert import solve_position_ik
+    from sim.arm.expert import solve_position_ik
 
     if obstacles is not None and not 0 <= obstacles <= 12:
         raise ConfigError(f"--obstacles must be in 0..12, got {obstacles}")

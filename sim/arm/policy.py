@@ -12,9 +12,9 @@ from robopfnn.errors import ConfigError
 from robopfnn.models import default_model_path
 from robopfnn.pfnn.modelfile import load_model
 from robopfnn.pfnn.runtime import PFNNRuntime
-from sim.arm_features import arm_feature_spec, goal_world
+from sim.arm.features import arm_feature_spec, goal_world
+from sim.arm.guide import GuideField
 from sim.config import Mode
-from sim.guide import GuideField
 from sim.robot import actuated_joint_names
 
 
@@ -32,11 +32,11 @@ def load_arm_controller(
     """The PFNN controller of ``model_path`` (default: the shipped model) for scene ``model``.
 
     A model trained with the obstacle-aware guide (input group ``guide_future``) gets the
-    scene's :class:`sim.guide.GuideField` (goal from the scene's goal site): ``guide`` when
+    scene's :class:`sim.arm.guide.GuideField` (goal from the scene's goal site): ``guide`` when
     the caller already has it, else one built here. A model with a goal-posture input gets
-    ``goal_posture`` (the scene's goal witness, :attr:`sim.scenes.Scene.q_goal`) when given,
+    ``goal_posture`` (the scene's goal witness, :attr:`sim.scene.Scene.q_goal`) when given,
     else an IK solution for the scene's goal site from the home pose
-    (:func:`sim.expert.solve_position_ik`, kinematic: it ignores obstacles).
+    (:func:`sim.arm.expert.solve_position_ik`, kinematic: it ignores obstacles).
 
     Raises:
         ModelMismatchError: the file is for another robot, joint order or feature layout.
@@ -74,7 +74,7 @@ def goal_witness(model: mujoco.MjModel) -> np.ndarray:
     Raises:
         ConfigError: the IK finds none (the goal is out of reach or blocked).
     """
-    from sim.expert import solve_position_ik
+    from sim.arm.expert import solve_position_ik
 
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)

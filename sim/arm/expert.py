@@ -3,7 +3,7 @@
 Each control step the expert solves one mink QP on a kinematic copy of the scene: a
 position-only :class:`mink.FrameTask` on the ``ee`` site, a light :class:`mink.PostureTask`
 toward the home pose (resolves the arm's redundancy smoothly), a soft
-:class:`sim.clearance.ClearanceTask` that pushes links away from obstacles nearer than 6 cm
+:class:`sim.arm.clearance.ClearanceTask` that pushes links away from obstacles nearer than 6 cm
 (so the expert does not ride the hard limit, which a learned copy would then touch), and the
 limits :class:`mink.ConfigurationLimit` (joint ranges), :class:`mink.VelocityLimit` (joint
 speeds) and :class:`mink.CollisionAvoidanceLimit` (robot links vs obstacles and floor). The
@@ -14,7 +14,7 @@ joint targets.
 
 Fallback when stuck (no progress for ``stuck_window_s``): first a collision-free joint-space
 path to the scene's goal witness configuration from the RRT-Connect planner
-(:mod:`sim.planner`), followed at a ramped joint speed; if there is none, via points above the
+(:mod:`sim.arm.planner`), followed at a ramped joint speed; if there is none, via points above the
 obstacles (up, over, down to the goal); if that stalls too, a joint-space posture task toward
 the witness (still under collision limits). Direct reaching resumes after each.
 With ``ExpertConfig.witness_first`` the posture task toward the witness comes first (a motion
@@ -35,11 +35,11 @@ import numpy as np
 from robopfnn.controller import arc_direction
 from robopfnn.errors import ConfigError
 from sim import robot as robotlib
-from sim.arm_features import arm_feature_spec, link_obstacle_features
-from sim.clearance import ClearanceTask
+from sim.arm.clearance import ClearanceTask
+from sim.arm.features import arm_feature_spec, link_obstacle_features
+from sim.arm.planner import JointPlanner
 from sim.config import ExpertConfig, stuck_window
 from sim.env import GeomClasses
-from sim.planner import JointPlanner
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +64,7 @@ class Expert:
         q_goal_witness: A collision-free configuration at the goal, for the last fallback.
         config: Tuning.
         rng: Randomness of the fallback planner (default: seed 0, so runs are reproducible).
-        guide: Desired end-effector route to the goal (:class:`sim.guide.GuideField`); the
+        guide: Desired end-effector route to the goal (:class:`sim.arm.guide.GuideField`); the
             carrot follows it in direct mode instead of the straight path.
     """
 

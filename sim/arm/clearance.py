@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
-from sim.arm_features import (
+from sim.arm.features import (
     ArmFeatureSpec,
     arm_feature_spec,
     link_distance_jacobian,

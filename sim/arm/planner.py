@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim.arm_features import arm_feature_spec, link_obstacle_features
+from sim.arm.features import arm_feature_spec, link_obstacle_features
+from sim.arm.scenes import arm_joint_mask
 from sim.env import GeomClasses, count_contacts
-from sim.scenes import arm_joint_mask
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,10 @@
 """The arm's task: reach a goal point with the end effector among obstacles.
 
-Scenes from :func:`sim.scenes.scene_from_seed` (3-6 obstacles, a goal with a collision-free
+Scenes from :func:`sim.arm.scenes.scene_from_seed` (3-6 obstacles, a goal with a collision-free
 witness posture); observations :class:`robopfnn.controller.ArmObservation` from
-:mod:`sim.arm_features`; the expert is the mink reacher of :mod:`sim.expert`, the PFNN the
+:mod:`sim.arm.features`; the expert is the mink reacher of :mod:`sim.arm.expert`, the PFNN the
 :class:`robopfnn.controller.ArmPFNNController`; both follow the scene's obstacle-aware route
-(:class:`sim.guide.GuideField`), built once per scene and shared by expert, PFNN, training rows
+(:class:`sim.arm.guide.GuideField`), built once per scene and shared by expert, PFNN, training rows
 and the video's overlay. Judge: the end effector's distance to the goal; contacts with
 obstacles, floor and itself.
 """
@@ -29,13 +29,14 @@ from robopfnn.controller import (
     arm_output_layout,
 )
 from robopfnn.layout import Layout
-from sim import arm_features as feats
+from sim.arm import features as feats
+from sim.arm.expert import Expert, ExpertConfig, stuck_window
+from sim.arm.guide import GuideField
+from sim.arm.scenes import SceneConfig, scene_from_seed
 from sim.config import EpisodeSettings, Mode
 from sim.env import GeomClasses, count_contacts
-from sim.expert import Expert, ExpertConfig, stuck_window
-from sim.guide import GuideField
 from sim.robot import EE_SITE, load_model
-from sim.scenes import Scene, SceneConfig, compile_scene, scene_from_seed
+from sim.scene import Scene, compile_scene
 from sim.task import Stage, Task, Verdict, register
 
 DISTMAX_M = 0.25
@@ -169,7 +170,7 @@ class ArmStage(Stage[ArmObservation]):
         )
 
     def pfnn(self, model_path: Path | None = None, mode: Mode = "cubic") -> ArmPFNNPolicy:
-        from sim.pfnn_policy import load_arm_controller
+        from sim.arm.policy import load_arm_controller
 
         return ArmPFNNPolicy(
             load_arm_controller(
