@@ -9,9 +9,9 @@ For each held-out scene seed S (from 1,000,000) this runs, each command in its o
    servos and a virtual OpenCR (ID 200) on a MuJoCo simulation of the scene, in real time;
 3. ``robopfnn deploy --robot quadruped --port PTY --scene-seed S --max-step M --max-seconds L``:
    dynamixel-sdk over the pty, the streaming loop, the PFNN fed the measured servo state and
-   the base state of ``sim.deploy.ImuLegOdometry``; L is the rollout's time limit.
+   the base state of ``sim.legged.odometry.ImuLegOdometry``; L is the rollout's time limit.
 
-Deploy first stands the robot up from its limp slump (``sim.deploy.StandUp``, 2 s, added to
+Deploy first stands the robot up from its limp slump (``sim.legged.stand_up.StandUp``, 2 s, added to
 L), then judges the goal on its own estimate of the base; the rig's truth (T.json, the
 simulated trunk when deploy's servos let go at the end) says whether the robot really got
 there (within the task's 0.15 m) and how far odometry drifted (estimated minus true base
@@ -123,8 +123,8 @@ def _time_limit(seed: int) -> float:
     """The legged task's time limit on scene ``seed`` [s] (it scales with the route)."""
     import numpy as np
 
-    from sim.deploy import StandUp
-    from sim.task import task_for
+    from sim.legged.stand_up import StandUp
+    from sim.registry import task_for
 
     task = task_for("quadruped")
     cfg = task.rollout_config()

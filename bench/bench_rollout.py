@@ -32,7 +32,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 from sim.env import Env, EnvConfig
-from sim.task import task_for
+from sim.registry import task_for
 
 
 def _time_guide(policy: Any, acc: list[float], clock: Callable[[], float]) -> None:

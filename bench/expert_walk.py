@@ -23,16 +23,13 @@ from typing import Any, TypeVar
 import mujoco
 import numpy as np
 
+from robopfnn.geometry import quat_to_rpy, wrap_angle
 from sim.env import Env, EnvConfig
-from sim.legged.quadruped_expert import StateReader, quat_to_rpy
+from sim.legged.quadruped_expert import StateReader
 from sim.robot import load_model, reset_home, total_mass
 
 WARMUP_S = 2.0
 C = TypeVar("C")
-
-
-def _wrap(t: float) -> float:
-    return (t + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class FallCheck:
@@ -102,7 +99,7 @@ def walk(robot: str, base: str, make_expert: Callable[[mujoco.MjModel], Any],
             speeds.append(float(data.qvel[:2] @ [math.cos(yaw), math.sin(yaw)]))
             # the free joint's angular velocity is in the base frame: take its world z
             yaw_rates.append(float(data.xmat[fall.base].reshape(3, 3)[2] @ data.qvel[3:6]))
-            herr.append(_wrap(yaw - yaw_cmd))
+            herr.append(wrap_angle(yaw - yaw_cmd))
             lateral.append(float(data.qvel[:2] @ [-math.sin(yaw_cmd), math.cos(yaw_cmd)]))
         if fall(data):
             fell_at = float(data.time)

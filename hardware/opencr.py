@@ -45,6 +45,7 @@ from dynamixel_sdk import COMM_RX_CORRUPT, COMM_SUCCESS
 
 from hardware.bus import Bus
 from robopfnn.errors import ConfigError, HardwareError
+from robopfnn.geometry import rpy_to_quat, wrap_angle
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -110,25 +111,6 @@ class ImuReading:
         return rpy_to_quat(self.rpy)
 
 
-def rpy_to_quat(rpy: npt.ArrayLike) -> FloatArray:
-    """(w, x, y, z) of z-y-x Euler angles ``(roll, pitch, yaw)`` [rad]: ``Rz(yaw) Ry(pitch)
-    Rx(roll)``."""
-    r, p, y = (0.5 * float(v) for v in np.asarray(rpy, float))
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), \
-        math.sin(y)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
-
-
-def quat_to_rpy(quat: npt.ArrayLike) -> FloatArray:
-    """Roll, pitch, yaw [rad] (z-y-x Euler angles) of a (w, x, y, z) quaternion."""
-    w, x, y, z = (float(v) for v in np.asarray(quat, float))
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
-
-
 def _int16(values: FloatArray) -> list[int]:
     return [int(v) for v in np.clip(np.round(values), -32768, 32767)]
 
@@ -137,7 +119,7 @@ def encode_imu_block(reading: ImuReading) -> bytes:
     """The 18 bytes of :data:`IMU_BLOCK` for ``reading`` (register units, rounded, saturated
     at the int16 range); yaw wrapped into [-180, 180) deg."""
     rpy = np.asarray(reading.rpy, float).copy()
-    rpy[2] = (rpy[2] + math.pi) % (2 * math.pi) - math.pi
+    rpy[2] = wrap_angle(float(rpy[2]))
     words = (_int16(np.asarray(reading.gyro, float) / GYRO_UNIT_RAD_S)
              + _int16(np.asarray(reading.acc, float) / ACC_UNIT_M_S2)
              + _int16(rpy / RPY_UNIT_RAD))

@@ -54,10 +54,9 @@ from typing import Literal, Protocol
 import numpy as np
 
 from robopfnn.errors import ConfigError, ModelMismatchError
+from robopfnn.geometry import TWO_PI, wrap_angle
 from robopfnn.layout import Layout
 from robopfnn.params import param
-
-TWO_PI = 2.0 * np.pi
 
 
 @dataclass(frozen=True)
@@ -214,7 +213,7 @@ def arc_direction(ee: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, float]:
         n = float(np.linalg.norm(d))
         return (d / n if n > 1e-12 else np.zeros(3)), n
     phi0 = float(np.arctan2(ee[1], ee[0]))
-    dphi = float((np.arctan2(goal[1], goal[0]) - phi0 + np.pi) % (2 * np.pi) - np.pi)
+    dphi = wrap_angle(float(np.arctan2(goal[1], goal[0]) - phi0))
     e_r = np.array([np.cos(phi0), np.sin(phi0), 0.0])
     e_phi = np.array([-np.sin(phi0), np.cos(phi0), 0.0])
     d = (r1 - r0) * e_r + 0.5 * (r0 + r1) * dphi * e_phi + np.array([0.0, 0.0, goal[2] - ee[2]])

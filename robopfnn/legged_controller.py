@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robopfnn.controller import TWO_PI, Network
+from robopfnn.controller import Network
 from robopfnn.errors import ModelMismatchError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 
 

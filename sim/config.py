@@ -9,7 +9,7 @@ builds every parser cheaply; each job's module re-exports its config.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Literal
 
 from robopfnn.errors import ConfigError
@@ -40,13 +40,6 @@ class EpisodeSettings:
     max_time_s: float
     tolerance_m: float
     stop_tolerance_m: float
-
-
-def _task(robot: str) -> Any:
-    """The task of ``robot`` (imported here: this module stays free of mujoco)."""
-    from sim.task import task_for
-
-    return task_for(robot)
 
 
 @dataclass(frozen=True)
@@ -155,7 +148,7 @@ class DatagenConfig:
     """Data generation settings.
 
     Attributes:
-        robot: Robot whose task runs (``sim.task.task_robots()``).
+        robot: Robot whose task runs (``sim.task.task_names()``).
         episodes: Number of episodes (seeds ``seed .. seed + episodes - 1``).
         seed: First episode seed.
         workers: Worker processes (1 = in-process).
@@ -197,9 +190,11 @@ class DatagenConfig:
     workers: int = param(1, "worker processes", ge=1, le=1024)
     action_noise: float = param(0.03, "executed-target noise [rad]", ge=0, le=0.5)
     start_noise_rad: float = param(0.1, "start pose noise around home [rad]", ge=0, le=1)
-    stop_tolerance_m: float = param(None, "error that ends a demonstration [m]", gt=0, cli=False)
-    tolerance_m: float = param(None, "goal tolerance [m]", gt=0, cli=False)
-    control_period_s: float = param(None, "control period [s]", gt=0, le=1, cli=False)
+    stop_tolerance_m: float | None = param(
+        None, "error that ends a demonstration [m]", gt=0, cli=False
+    )
+    tolerance_m: float | None = param(None, "goal tolerance [m]", gt=0, cli=False)
+    control_period_s: float | None = param(None, "control period [s]", gt=0, le=1, cli=False)
     backend: Backend = param("process", "where episodes run: process pool or a Ray cluster")
     features: Any = None
     handover_model: str | None = None
@@ -241,40 +236,29 @@ class DatagenConfig:
         "randomisation; the task's ranges, e.g. P gain x0.8-1.2)",
     )
 
-    def style_names(self) -> tuple[str, ...]:
-        """The styles episodes draw from (empty: unstyled)."""
-        return _task(self.robot).parse_styles(self.styles) if self.styles else ()
+    def rollout(self) -> RolloutConfig:
+        """The episodes' settings (those the task filled in: :meth:`sim.task.Task.resolve`).
+
+        Raises:
+            ConfigError: the task has not resolved this config.
+        """
+        values = (self.control_period_s, self.tolerance_m, self.stop_tolerance_m)
+        if any(v is None for v in values):
+            raise ConfigError("datagen config not resolved by its task (sim.task.Task.resolve)")
+        period, tolerance, stop = (float(v) for v in values)  # type: ignore[arg-type]
+        return RolloutConfig(
+            control_period_s=period, tolerance_m=tolerance, stop_tolerance_m=stop
+        )
 
     def __post_init__(self) -> None:
-        task = _task(self.robot)
-        defaults = {
-            **task.datagen_defaults(),
-            "features": task.default_features(),
-            "expert": task.default_expert_config(),
-        }
-        for name, value in defaults.items():
-            if getattr(self, name) is None:
-                object.__setattr__(self, name, value)
+        """The checks that need no task; the task fills its defaults and checks the rest
+        (:meth:`sim.task.Task.resolve`)."""
         check_fields(self, "datagen config")
-        if self.randomize_dynamics and task.dynamics_ranges() is None:
-            raise ConfigError(
-                f"the {self.robot}'s {task.name} task has no dynamics randomisation"
-            )
-        if self.styles:
-            self.style_names()  # unknown names stop here
-            n = len(task.styles())
-            if getattr(self.features, "n_styles", n) != n:
-                object.__setattr__(self, "features", replace(self.features, n_styles=n))
         cores = os.cpu_count() or 1
         if self.backend == "process" and self.workers > 4 * cores:
             raise ConfigError(
                 f"datagen config workers={self.workers}: this machine has {cores} cores "
                 f"(at most {4 * cores} worker processes; a cluster: backend 'ray')"
-            )
-        if self.handover_model is not None and self.aggregation not in task.aggregations:
-            raise ConfigError(
-                f"the {self.robot}'s task supports aggregation "
-                f"{', '.join(task.aggregations)}, not {self.aggregation!r}"
             )
         if self.seed + self.episodes > EVAL_SEED_BASE:
             raise ConfigError(
@@ -327,16 +311,16 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, "evaluation config")
-        _task(self.robot).check_style(self.style)
 
-    def rollout(self) -> RolloutConfig:
-        """The episode settings: the task's, with this config's time limit and tolerance."""
+    def rollout(self, task: Any) -> RolloutConfig:
+        """The episode settings: those of ``task`` (a :class:`sim.task.Task`), with this
+        config's time limit and tolerance."""
         given: dict[str, float] = {}
         if self.max_time_s is not None:
             given["max_time_s"] = self.max_time_s
         if self.tolerance_m is not None:
             given["tolerance_m"] = given["stop_tolerance_m"] = self.tolerance_m
-        cfg: RolloutConfig = _task(self.robot).rollout_config(**given)
+        cfg: RolloutConfig = task.rollout_config(**given)
         if self.tolerance_m is None:  # evaluation ends an episode where it counts as reached
             cfg = RolloutConfig(
                 cfg.control_period_s, cfg.max_time_s, cfg.tolerance_m, cfg.tolerance_m

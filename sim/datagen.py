@@ -35,7 +35,8 @@ from robopfnn.errors import ConfigError, RobopfnnError
 from sim.aggregation import strategy
 from sim.aggregation.base import EpisodeOutcome
 from sim.config import EVAL_SEED_BASE, DatagenConfig
-from sim.task import draw_style, task_for
+from sim.registry import task_for
+from sim.task import draw_style
 
 log = logging.getLogger(__name__)
 
@@ -45,25 +46,28 @@ __all__ = [
     "EpisodeOutcome",
     "generate",
     "merge",
+    "resolve",
     "run_datagen_episode",
 ]
 
+def resolve(cfg: DatagenConfig) -> DatagenConfig:
+    """``cfg`` with its task's defaults filled in and checked (:meth:`sim.task.Task.resolve`)."""
+    return task_for(cfg.robot).resolve(cfg)
+
+
 def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     """One episode on the scene of ``seed``; never raises for a failed episode."""
-    from sim.rollout import RolloutConfig, run_episode
+    from sim.rollout import run_episode
 
     task = task_for(cfg.robot)
+    cfg = task.resolve(cfg)
     strat = strategy(None if cfg.handover_model is None else cfg.aggregation)
     try:
         scene = task.scene(seed, start_noise_rad=cfg.start_noise_rad)
-        styles = cfg.style_names()
+        styles = task.style_names(cfg)
         style = draw_style(styles, seed) if styles else None
         stage = task.stage(scene, style=style, styled=bool(styles))
-        rcfg = RolloutConfig(
-            control_period_s=cfg.control_period_s,
-            tolerance_m=cfg.tolerance_m,
-            stop_tolerance_m=cfg.stop_tolerance_m,
-        )
+        rcfg = cfg.rollout()
         expert: Any = stage.expert(rcfg.settings(), cfg.expert)
         pfnn: Any = None
         if cfg.handover_model is not None:
@@ -103,7 +107,7 @@ def check_handover_model(cfg: DatagenConfig) -> None:
     if cfg.handover_model is None:
         return
     task = task_for(cfg.robot)
-    styles = cfg.style_names()
+    styles = task.style_names(task.resolve(cfg))
     scene = task.scene(cfg.seed)
     stage = task.stage(scene, style=styles[0] if styles else None, styled=bool(styles))
     stage.pfnn(Path(cfg.handover_model))
@@ -256,6 +260,7 @@ def generate(
     Raises:
         RobopfnnError: no episode succeeded, or the PFNN model cannot drive this task.
     """
+    cfg = task_for(cfg.robot).resolve(cfg)
     check_handover_model(cfg)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -12,19 +12,29 @@ robot's observation also needs its base state, which comes through one small int
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import mujoco
 import numpy as np
 
-from hardware.opencr import ImuReading, quat_to_rpy, rpy_to_quat
+from hardware.opencr import ImuReading
 from robopfnn.errors import ConfigError
-from sim.arm.goals import scene_for_goal
-from sim.robot import OBSTACLE_GROUP
-from sim.task import Policy, Stage, task_for
+from sim.env import GeomClasses
+from sim.registry import task_for
+from sim.task import Policy, Stage
+
+if TYPE_CHECKING:
+    from sim.legged.stand_up import StandUp
+    from sim.scene import Scene
+
+
+def free_joint(model: mujoco.MjModel) -> int:
+    """Index of the model's free joint, or -1."""
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    return int(free[0]) if len(free) else -1
 
 
 @dataclass(frozen=True)
@@ -59,248 +69,6 @@ class AttitudeSensor(Protocol):
     def read(self) -> ImuReading: ...
 
 
-class StandingBase:
-    """A base state for a rig with no IMU/odometry driver yet: the base held at the scene's
-    start pose, at rest. The controller and the bridge run for real; the PFNN walks without
-    ever seeing itself move (a dry run of the loop, not of the walk).
-
-    Args:
-        model: The compiled scene (its free joint's initial pose is the start).
-    """
-
-    def __init__(self, model: mujoco.MjModel) -> None:
-        adr = int(model.jnt_qposadr[_free_joint(model)])
-        self.state = BaseState(
-            position=np.array(model.qpos0[adr : adr + 3]),
-            quat=np.array(model.qpos0[adr + 3 : adr + 7]),
-            lin_vel=np.zeros(3),
-            gyro=np.zeros(3),
-        )
-
-    def __call__(self, q: np.ndarray, dq: np.ndarray) -> BaseState:
-        return self.state
-
-
-class LegOdometry:
-    """Base position and velocity from the measured joints and the IMU's attitude, with the
-    stance feet rolling on the ground without slipping.
-
-    Each tick the robot model is posed at the previous estimate with the IMU's attitude and
-    the measured joints. The stance feet are those whose lowest point lies within ``band_m``
-    of the lowest foot's and, where the controller predicts contacts, predicted in contact
-    (the lowest alone when the two agree on no foot). A stance foot's contact point is the
-    point of the foot at its bottom (a sphere's lowest point; a foot rolls, so that point
-    moves with it): the base moves by minus the mean displacement, relative to the base, of
-    last tick's contact points of the feet that stood both ticks, followed on their feet;
-    its velocity is minus the mean velocity of the stance feet's contact points relative to
-    the base (their Jacobians with the measured joint velocities and the gyro). In the air
-    (no foot in stance two ticks in a row) it coasts at the last velocity for ``dt`` [s].
-    The floor is taken as flat, at height ``floor_z``: the base's height puts the stance feet
-    on it (against the drift of summed displacements). Without ``floor_z``, the floor is where
-    the stance feet stood on the first tick, so the first tick's base height is ``start``'s: a
-    rig whose robot has slumped before the first tick (servos still limp) then reads its base
-    too high by the slump for the whole run.
-
-    Args:
-        model: The robot's compiled model (a free base; feet as geoms).
-        foot_geoms: The feet's geom ids ``(F,)``.
-        start: Base position at the start ``(3,)`` [m].
-        dt: Control period [s] (for coasting).
-        contacts: Predicted foot contacts ``(F,)`` of this tick (0..1), or None.
-        band_m: Height band above the lowest foot that counts as on the ground [m].
-        floor_z: The floor's height in the world [m] (None: the first tick's stance feet).
-    """
-
-    def __init__(self, model: mujoco.MjModel, foot_geoms: Sequence[int], start: np.ndarray,
-                 dt: float, contacts: Callable[[], np.ndarray | None] | None = None,
-                 band_m: float = 0.01, floor_z: float | None = None) -> None:
-        self.model = model
-        self.data = mujoco.MjData(model)
-        self.free = _free_joint(model)
-        if self.free < 0:
-            raise ConfigError("leg odometry needs a floating-base model")
-        self.adr = int(model.jnt_qposadr[self.free])
-        self.dof = int(model.jnt_dofadr[self.free])
-        jnt = model.actuator_trnid[:, 0]
-        self.qpos_adr = model.jnt_qposadr[jnt]
-        self.dof_adr = model.jnt_dofadr[jnt]
-        self.feet = np.asarray(foot_geoms, dtype=int)
-        sphere = model.geom_type[self.feet] == mujoco.mjtGeom.mjGEOM_SPHERE
-        self.radius = np.where(sphere, model.geom_size[self.feet, 0], 0.0)  # (F,) [m]
-        self.bodies = model.geom_bodyid[self.feet]
-        self.position = np.asarray(start, dtype=float).copy()
-        self.velocity = np.zeros(3)
-        self.dt = float(dt)
-        self.contacts = contacts
-        self.band_m = band_m
-        self._local: np.ndarray | None = None  # (F, 3) contact points, foot geom frame [m]
-        self._rel = np.zeros((len(self.feet), 3))  # (F, 3) contact points - base, world [m]
-        self._stance = np.zeros(len(self.feet), bool)
-        self._jac = np.zeros((3, model.nv))
-        self.floor_z = floor_z  # the floor's height [m]; None: from the first stance
-
-    def _pose(self, quat: np.ndarray, gyro: np.ndarray, q: np.ndarray, dq: np.ndarray) -> None:
-        d = self.data
-        d.qpos[self.adr : self.adr + 3] = self.position
-        d.qpos[self.adr + 3 : self.adr + 7] = quat
-        d.qpos[self.qpos_adr] = q
-        d.qvel[:] = 0.0
-        d.qvel[self.dof + 3 : self.dof + 6] = gyro  # free joint: body-frame angular velocity
-        d.qvel[self.dof_adr] = dq
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_comPos(self.model, d)  # for the Jacobians
-
-    def stance(self, bottoms: np.ndarray) -> np.ndarray:
-        """``(F,)`` True for the feet taken to stand on the ground, from their lowest points'
-        world heights ``(F,)`` [m] relative to the base."""
-        low = bottoms <= bottoms.min() + self.band_m
-        predicted = None if self.contacts is None else self.contacts()
-        if predicted is not None and len(predicted) == len(low):
-            both = low & (np.asarray(predicted) > 0.5)
-            if both.any():
-                return both
-        return low
-
-    def update(self, quat: np.ndarray, gyro: np.ndarray, q: np.ndarray, dq: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """Position ``(3,)`` [m] and velocity ``(3,)`` [m/s] of the base, world frame, after
-        this tick's measurement: IMU attitude (w, x, y, z), gyro (base frame) [rad/s],
-        joints [rad] and joint velocities [rad/s]."""
-        self._pose(quat, gyro, q, dq)
-        d = self.data
-        centre = d.geom_xpos[self.feet]  # (F, 3)
-        rot = d.geom_xmat[self.feet].reshape(-1, 3, 3)  # (F, 3, 3) geom -> world
-        bottom = centre - self.radius[:, None] * np.array([0.0, 0.0, 1.0])
-        stance = self.stance(bottom[:, 2] - self.position[2])
-        if self._local is not None:
-            # last tick's contact points, carried on their feet to where the feet are now
-            followed = centre + np.einsum("fij,fj->fi", rot, self._local) - self.position
-            held = stance & self._stance
-            if held.any():
-                self.position = self.position + (self._rel[held] - followed[held]).mean(axis=0)
-            else:
-                self.position = self.position + self.velocity * self.dt
-        if self.floor_z is None:
-            self.floor_z = float(bottom[stance, 2].mean())
-        if stance.any():  # on a flat floor the stance feet stay at the floor's height
-            self.position[2] -= float(bottom[stance, 2].mean()) - self.floor_z + (
-                self.position[2] - d.qpos[self.adr + 2])
-        if stance.any():
-            vel = np.zeros((int(stance.sum()), 3))
-            for k, f in enumerate(np.flatnonzero(stance)):
-                mujoco.mj_jac(self.model, d, self._jac, None, bottom[f], int(self.bodies[f]))
-                vel[k] = self._jac @ d.qvel  # contact point relative to the base, world frame
-            self.velocity = -vel.mean(axis=0)
-        # this tick's contact points: relative to the (new) base and in their feet's frames
-        shift = self.position - d.qpos[self.adr : self.adr + 3]
-        self._rel = bottom + shift - self.position
-        self._local = np.einsum("fji,fj->fi", rot, bottom - centre)
-        self._stance = stance
-        return self.position.copy(), self.velocity.copy()
-
-
-class ImuLegOdometry:
-    """A rig's base state: attitude and gyro from an IMU (the OpenCR on the servo bus),
-    position and velocity from :class:`LegOdometry`.
-
-    The IMU's yaw has no absolute reference: the first reading is taken as the scene's start
-    heading (``start_quat``), and every later attitude is turned by the same yaw.
-
-    Args:
-        imu: The IMU (None until the bus is open; set :attr:`imu` before the first tick).
-        odometry: The leg odometry (its start is the base's start position).
-        start_quat: The base's orientation at the start (w, x, y, z).
-    """
-
-    def __init__(self, imu: AttitudeSensor | None, odometry: LegOdometry,
-                 start_quat: np.ndarray) -> None:
-        self.imu = imu
-        self.odometry = odometry
-        self.start_yaw = float(quat_to_rpy(start_quat)[2])
-        self._yaw_offset: float | None = None
-        self.trace: list[BaseState] = []
-
-    def __call__(self, q: np.ndarray, dq: np.ndarray) -> BaseState:
-        if self.imu is None:
-            raise ConfigError("the IMU of the base state was never connected")
-        r = self.imu.read()
-        rpy = np.asarray(r.rpy, dtype=float).copy()
-        if self._yaw_offset is None:
-            self._yaw_offset = self.start_yaw - rpy[2]
-        rpy[2] += self._yaw_offset
-        quat = rpy_to_quat(rpy)
-        gyro = np.asarray(r.gyro, dtype=float)
-        position, velocity = self.odometry.update(quat, gyro, q, dq)
-        state = BaseState(position=position, quat=quat, lin_vel=velocity, gyro=gyro)
-        self.trace.append(state)
-        return state
-
-
-def floor_height(model: mujoco.MjModel) -> float | None:
-    """Height [m] of the scene's floor: its highest horizontal plane among the colliding world
-    geoms outside the obstacle group; None when the floor is not such planes only (a height
-    field's terrain is not flat)."""
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    heights = []
-    for g in range(model.ngeom):
-        colliding = model.geom_contype[g] or model.geom_conaffinity[g]
-        if model.geom_bodyid[g] != 0 or model.geom_group[g] == OBSTACLE_GROUP or not colliding:
-            continue
-        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or data.geom_xmat[g][8] < 1 - 1e-12:
-            return None
-        heights.append(float(data.geom_xpos[g][2]))
-    return max(heights) if heights else None
-
-
-def _free_joint(model: mujoco.MjModel) -> int:
-    """Index of the model's free joint, or -1."""
-    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
-    return int(free[0]) if len(free) else -1
-
-
-class StandUp:
-    """The first ticks of a legged deploy: from the pose the robot is found in to its start
-    pose, then held there, before the controller takes over.
-
-    A rig's servos are limp until the bridge configures them, so the robot lies slumped on
-    its knees when the first tick comes (the quadruped's trunk 4.5 cm low after 1 s). A PFNN
-    steps its targets from the measured joints and was trained from the standing start
-    pose: begun from a slump, it walks on crouched and scrapes its knees (a fall by the task's
-    rule). The ramp is a smoothstep over ``ramp_s``; the hold lets the trunk settle.
-
-    Args:
-        q_stand: The start pose in actuator order ``(n,)`` [rad] (the scene's ``q_start``).
-        dt: Tick period [s].
-        ramp_s: Time to reach ``q_stand`` [s].
-        hold_s: Time held at ``q_stand`` before the controller starts [s].
-    """
-
-    def __init__(self, q_stand: np.ndarray, dt: float, ramp_s: float = 1.5,
-                 hold_s: float = 0.5) -> None:
-        if dt <= 0 or ramp_s < 0 or hold_s < 0:
-            raise ConfigError("stand-up needs dt > 0 and ramp_s, hold_s >= 0")
-        self.q_stand = np.asarray(q_stand, dtype=float).copy()
-        self.ramp_ticks = round(ramp_s / dt)
-        self.ticks = self.ramp_ticks + round(hold_s / dt)
-        self._k = 0
-        self._q0: np.ndarray | None = None
-
-    @property
-    def done(self) -> bool:
-        return self._k >= self.ticks
-
-    def __call__(self, q_meas: np.ndarray) -> np.ndarray | None:
-        """This tick's target ``(n,)`` [rad], or None once the stand-up is over."""
-        if self.done:
-            return None
-        if self._q0 is None:
-            self._q0 = np.asarray(q_meas, dtype=float).copy()
-        u = min(1.0, (self._k + 1) / self.ramp_ticks) if self.ramp_ticks else 1.0
-        self._k += 1
-        return np.asarray(self._q0 + (3 * u * u - 2 * u**3) * (self.q_stand - self._q0))
-
-
 class PFNNTargetSource:
     """Measured ``(q, dq)`` in, joint targets out (None when the goal is reached).
 
@@ -326,7 +94,7 @@ class PFNNTargetSource:
         given = {} if tolerance_m is None else {"tolerance_m": tolerance_m}
         self.settings = stage.task.rollout_config(**given).settings()
         tolerance_m = self.settings.tolerance_m
-        self.free = _free_joint(stage.model)
+        self.free = free_joint(stage.model)
         if self.free >= 0 and base_state is None:
             raise ConfigError(
                 "a floating-base robot's controller needs its base state each tick (IMU "
@@ -389,35 +157,72 @@ class PFNNTargetSource:
 
 
 def make_target_source(
-    robot: str, goal: np.ndarray, model_path: Path | None, *, obstacles: int, seed: int
+    robot: str, goal: Sequence[float], model_path: Path | None, *, obstacles: int, seed: int
 ) -> PFNNTargetSource:
     """PFNN target source (a ``hardware.stream.TargetSource``) for ``robot`` reaching
-    ``goal`` among ``obstacles`` seeded obstacles."""
-    scene = scene_for_goal(robot, goal, obstacles=obstacles, seed=seed)
-    stage = task_for(robot).stage(scene)
-    return PFNNTargetSource(stage, stage.pfnn(model_path))
+    ``goal`` among ``obstacles`` seeded obstacles (the task's :meth:`~sim.task.Task.scene_for_goal`
+    and :meth:`~sim.task.Task.deploy_source`)."""
+    task = task_for(robot)
+    goal_text = ",".join(repr(float(v)) for v in goal)  # repr: the floats back exactly
+    scene = task.scene_for_goal(goal_text, obstacles, seed)
+    return task.deploy_source(task.stage(scene), model_path)
 
 
-def imu_odometry(stage: Stage[Any], policy: Policy[Any], imu: AttitudeSensor | None = None,
-                 control_period_s: float | None = None) -> ImuLegOdometry:
-    """The rig's base state for ``policy`` on ``stage``: ``imu``'s attitude and gyro, leg
-    odometry from the scene's start with the stance feet the policy predicts (where it
-    predicts contacts: the legged PFNN does) among the lowest ones."""
+def judge_trajectory(
+    scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None = None
+) -> dict[str, Any]:
+    """The task's judge on the measured joint angles ``q_rows`` (T, n) [rad] (every tick and,
+    last, the state the controller stopped at) and, for a floating base, the base's estimated
+    position and orientation ``base_rows`` (T, 7), through a kinematic copy of ``scene``:
+    ``reached`` (final error within the task's tolerance), ``final_error_m``,
+    ``min_clearance_m``, ``obstacle_contact_ticks``, ``success`` (the task's rule: reached,
+    no obstacle contact, no fall) and, of the ticks judged a fall, ``fall_ticks``,
+    ``first_fall_tick`` and ``fall_floor_geoms`` (robot geom name -> fall ticks it touched the
+    floor in)."""
+    task = task_for(scene.robot)
+    cfg = task.rollout_config()
+    stage = task.stage(scene)
     model = stage.model
-    free = _free_joint(model)
-    if free < 0:
-        raise ConfigError("a base state is for a floating-base robot")
-    adr = int(model.jnt_qposadr[free])
-    feet = getattr(getattr(stage, "spec", None), "foot_geoms", None)
-    if not feet:
-        raise ConfigError("leg odometry needs the robot's feet (a legged task's stage)")
-    controller = getattr(policy, "controller", None)
+    data = mujoco.MjData(model)
+    adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    free_adr = int(model.jnt_qposadr[free[0]]) if len(free) else 0
+    stage.begin(cfg.settings())
+    contacts, falls, clearance, error = 0, 0, float("inf"), float("nan")
+    classes = GeomClasses(model)
+    first_fall: int | None = None
+    on_floor: dict[str, int] = {}  # robot geoms on the floor in fall ticks, by name
+    for k, q in enumerate(np.atleast_2d(q_rows)):
+        data.qpos[adr] = q
+        if base_rows is not None:
+            data.qpos[free_adr : free_adr + 7] = base_rows[k]
+        mujoco.mj_fwdPosition(model, data)  # kinematics and collision: no dynamics
+        v = stage.judge(data, stage.observe(data))
+        contacts += int(v.obstacle_contact)
+        falls += int(v.fell)
+        if v.fell:
+            first_fall = k if first_fall is None else first_fall
+            for name in set(robot_geoms_on_floor(model, data, classes)):
+                on_floor[name] = on_floor.get(name, 0) + 1
+        clearance = min(clearance, v.clearance_m)
+        error = v.error_m
+    reached = bool(error < cfg.tolerance_m)
+    return {"reached": reached, "final_error_m": error, "tolerance_m": cfg.tolerance_m,
+            "min_clearance_m": clearance, "obstacle_contact_ticks": contacts,
+            "success": bool(stage.success(reached, contacts, falls)), "goal": list(scene.goal),
+            "fall_ticks": falls, "first_fall_tick": first_fall, "fall_floor_geoms": on_floor,
+            "obstacles": len(scene.obstacles), "scene_seed": scene.seed}
 
-    def contacts() -> np.ndarray | None:
-        c = getattr(controller, "contacts", None)
-        return None if c is None else np.asarray(c)
 
-    dt = control_period_s or stage.task.rollout_config().settings().control_period_s
-    odometry = LegOdometry(model, feet, np.array(model.qpos0[adr : adr + 3]), dt, contacts,
-                           floor_z=floor_height(model))
-    return ImuLegOdometry(imu, odometry, np.array(model.qpos0[adr + 3 : adr + 7]))
+def robot_geoms_on_floor(model: Any, data: Any, classes: Any) -> list[str]:
+    """Names of the robot geoms touching the floor now (what a fall tick shows);
+    ``classes``: the model's ``sim.env.GeomClasses``."""
+    names = []
+    for i in range(data.ncon):
+        c = data.contact[i]
+        if c.dist > 0:
+            continue
+        for mine, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            if classes.is_robot[mine] and classes.is_floor[other]:
+                names.append(model.geom(int(mine)).name or f"geom{int(mine)}")
+    return names

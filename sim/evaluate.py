@@ -27,8 +27,8 @@ from tqdm import tqdm
 
 from robopfnn.errors import RobopfnnError
 from sim.config import EvalConfig
+from sim.registry import task_for
 from sim.rollout import run_episode
-from sim.task import task_for
 
 log = logging.getLogger(__name__)
 
@@ -138,8 +138,9 @@ def evaluate(
     cfg: EvalConfig, out_dir: str | Path, model_path: Path | None = None
 ) -> dict[str, Any]:
     """Run both controllers on the same scenes; write and return the report."""
-    rcfg = cfg.rollout()
     task = task_for(cfg.robot)
+    cfg = task.resolve(cfg)
+    rcfg = cfg.rollout(task)
     # a legged style (evaluate --style) sets the expert's gait and the route's limits
     stage0 = task.stage(task.scene(cfg.seed), style=cfg.style)
     stage0.pfnn(model_path, cfg.mode)  # a bad file stops here

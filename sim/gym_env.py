@@ -35,7 +35,8 @@ from gymnasium import spaces
 
 from sim.config import EVAL_SEED_BASE, Mode, RolloutConfig
 from sim.env import Env, EnvConfig
-from sim.task import Policy, Stage, Task, Verdict, task_for, task_robots
+from sim.registry import task_for, task_names
+from sim.task import Policy, Stage, Task, Verdict
 
 
 class TaskEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
@@ -218,7 +219,7 @@ def make_env(**kwargs: Any) -> TaskEnv:
     return TaskEnv(**kwargs)
 
 
-for _robot in task_robots():
+for _robot in task_names():
     _id = env_id(task_for(_robot))
     if _id not in gymnasium.registry:
         gymnasium.register(_id, entry_point=make_env, kwargs={"robot": _robot})

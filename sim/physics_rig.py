@@ -26,8 +26,9 @@ import mujoco
 import numpy as np
 
 from hardware.mock_rig.plant import PlantCommand, PlantState
-from hardware.opencr import ImuReading, quat_to_rpy
+from hardware.opencr import ImuReading
 from robopfnn.errors import ConfigError, SimulationError
+from robopfnn.geometry import quat_to_rpy
 from sim.legged.scenes import LeggedScene, compile_legged_scene
 from sim.robot import actuated_joint_names, home_key_id, load_model
 from sim.scene import Scene, compile_scene
@@ -164,7 +165,7 @@ class PhysicsPlant:
         acc = np.zeros(6)  # (rot, lin): cacc holds the gravity's reaction (accelerometer)
         mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, body, acc, 1)
         return ImuReading(d.qvel[dof + 3 : dof + 6].copy(), acc[3:].copy(),
-                          quat_to_rpy(d.qpos[adr + 3 : adr + 7]))
+                          np.array(quat_to_rpy(d.qpos[adr + 3 : adr + 7])))
 
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The free base's position ``(3,)`` [m] and (w, x, y, z) orientation ``(4,)``

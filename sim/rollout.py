@@ -28,8 +28,9 @@ import numpy as np
 
 from sim.config import RolloutConfig
 from sim.env import Env, EnvConfig
+from sim.registry import task_for
 from sim.scene import Scene, SpecFactory, compile_scene
-from sim.task import Policy, Stage, Task, Verdict, task_for
+from sim.task import Policy, Stage, Task, Verdict
 
 __all__ = ["EpisodeResult", "FrameHook", "RolloutConfig", "run_episode"]
 
@@ -132,36 +133,19 @@ def run_episode(
     cfg = config or RolloutConfig()
     if action_noise > 0 and rng is None:
         raise ValueError("action_noise needs an rng")
-    if stage is None:
-        model = model if model is not None else compile_scene(scene, factory)
-        stage = (task or task_for(scene.robot)).stage(scene, model)
+    stage = _resolve_stage(scene, stage, task, factory, model)
     model = stage.model
     env = Env(model, EnvConfig(control_period_s=cfg.control_period_s))
-    env.reset(np.asarray(scene.q_start))
-    stage.begin(cfg.settings())
-    if on_frame is not None:
-        on_frame(model, env.data)
-    full = stage.needs_full(policy) if full_observation is None else full_observation
-    obs = stage.observe(env.data, full=full)
-    policy.reset(obs)
-    first = stage.judge(env.data, obs)
-    tally = _Tally(min_clear=first.clearance_m, min_err=first.error_m, err=first.error_m)
+    full, obs, tally = _begin(env, scene, stage, policy, cfg, on_frame, full_observation)
     result = EpisodeResult(False, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 0, scene.seed)
     step = 0
     n_steps = round(stage.time_limit_s(cfg.settings()) / cfg.control_period_s)
     for step in range(1, n_steps + 1):  # noqa: B007
         q_t = policy.act(obs)
         if record:
-            result.observations.append(obs)
-            result.targets.append(np.array(q_t, dtype=float))
-            result.errors.append(tally.err)
-        noisy = action_noise > 0 and rng is not None
-        q_exec = q_t + rng.normal(0.0, action_noise, q_t.shape) if noisy and rng else q_t
-        if kinematic:
-            stage.pose_kinematic(env.data, q_exec, policy, cfg.control_period_s)
-            env.data.time += cfg.control_period_s
-        else:
-            env.step(q_exec)
+            _record_action(result, obs, q_t, tally.err)
+        q_exec = _executed(q_t, action_noise, rng)
+        _advance(env, stage, policy, q_exec, cfg.control_period_s, kinematic)
         obs = stage.observe(env.data, full=full)
         v = stage.judge(env.data, obs)
         _count(tally, v, env.data.time, cfg)
@@ -172,6 +156,78 @@ def run_episode(
         if v.error_m < cfg.stop_tolerance_m or v.fell:
             break
     return _finish(result, tally, stage, step, float(env.data.time))
+
+
+def _begin(
+    env: Env,
+    scene: Scene,
+    stage: Stage[Any],
+    policy: Policy[Any],
+    cfg: RolloutConfig,
+    on_frame: FrameHook | None,
+    full_observation: bool | None,
+) -> tuple[bool, Any, _Tally]:
+    """Reset ``env`` to the scene's start, the stage and the policy; returns whether
+    observations carry the optional fields, the first observation and the tally of the
+    first judgement."""
+    env.reset(np.asarray(scene.q_start))
+    stage.begin(cfg.settings())
+    if on_frame is not None:
+        on_frame(stage.model, env.data)
+    full = stage.needs_full(policy) if full_observation is None else full_observation
+    obs = stage.observe(env.data, full=full)
+    policy.reset(obs)
+    first = stage.judge(env.data, obs)
+    tally = _Tally(min_clear=first.clearance_m, min_err=first.error_m, err=first.error_m)
+    return full, obs, tally
+
+
+def _resolve_stage(
+    scene: Scene,
+    stage: Stage[Any] | None,
+    task: Task[Any] | None,
+    factory: SpecFactory | None,
+    model: mujoco.MjModel | None,
+) -> Stage[Any]:
+    """The task on ``scene``: ``stage`` if given, else ``task`` (default: the task of
+    ``scene.robot``) staged on ``model`` (compiled from ``scene`` and ``factory`` if None)."""
+    if stage is None:
+        model = model if model is not None else compile_scene(scene, factory)
+        stage = (task or task_for(scene.robot)).stage(scene, model)
+    return stage
+
+
+def _record_action(result: EpisodeResult, obs: Any, q_t: np.ndarray, err: float) -> None:
+    """Append a step's observation, the policy's joint targets [rad] and the goal error
+    before the step [m] to ``result``'s trace."""
+    result.observations.append(obs)
+    result.targets.append(np.array(q_t, dtype=float))
+    result.errors.append(err)
+
+
+def _executed(q_t: np.ndarray, action_noise: float, rng: np.random.Generator | None) -> np.ndarray:
+    """The targets [rad] to execute: ``q_t`` plus Gaussian noise of std ``action_noise``
+    [rad] drawn from ``rng`` where the noise is on, else ``q_t`` itself."""
+    noisy = action_noise > 0 and rng is not None
+    return q_t + rng.normal(0.0, action_noise, q_t.shape) if noisy and rng else q_t
+
+
+def _advance(
+    env: Env,
+    stage: Stage[Any],
+    policy: Policy[Any],
+    q_exec: np.ndarray,
+    period_s: float,
+    kinematic: bool,
+) -> None:
+    """One control step of ``period_s`` [s] toward ``q_exec`` [rad]: in physics, or, when
+    ``kinematic``, posing the robot where the policy says (:meth:`sim.task.Stage.pose_kinematic`)
+    and advancing the clock."""
+    if kinematic:
+        stage.pose_kinematic(env.data, q_exec, policy, period_s)
+        env.data.time += period_s
+    else:
+        env.step(q_exec)
 
 
 def _count(t: _Tally, v: Verdict, now: float, cfg: RolloutConfig) -> None:

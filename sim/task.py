@@ -14,28 +14,35 @@ supplies the rest, one abstract method each:
   :class:`robopfnn.layout.Layout` (:meth:`Stage.layouts`).
 
 :mod:`sim.rollout`, :mod:`sim.datagen` (and its aggregation strategies, :mod:`sim.aggregation`),
-:mod:`sim.evaluate`, :mod:`sim.render`, :mod:`sim.deploy` and :mod:`sim.gym` are written once
-against this seam; ``--robot`` picks the task from :data:`TASKS`.
+:mod:`sim.evaluate`, :mod:`sim.render`, :mod:`sim.deploy` and :mod:`sim.gym_env` are written
+once against this seam; ``--robot`` picks the task by name (:mod:`sim.registry`). This module
+imports no task and no simulator: the tasks depend on it, never the other way.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Generic, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Protocol, TypeVar, overload
 
-import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
 from robopfnn.layout import Layout
-from sim.config import EpisodeSettings, Mode
+from sim.config import DatagenConfig, EpisodeSettings, Mode
 
 if TYPE_CHECKING:
-    from sim.config import RolloutConfig
-from sim.scene import Scene
+    import mujoco
+
+    from sim.config import EvalConfig, RolloutConfig
+    from sim.deploy import PFNNTargetSource
+    from sim.scene import Scene
+
+DEFAULT_SCENE_SEED = 2_000_004
+"""Seed of the built-in default scene of every task (outside the training and evaluation seed
+ranges; chosen among the first seeds >= 2,000,000 as one the shipped arm model solves)."""
 
 ObsT = TypeVar("ObsT")
 ObsT_contra = TypeVar("ObsT_contra", contravariant=True)
@@ -144,6 +151,8 @@ class Stage(ABC, Generic[ObsT]):
         data.qvel[va] = (q - data.qpos[qa]) / dt
         data.qpos[qa] = q
         data.ctrl[:] = q
+        import mujoco
+
         mujoco.mj_forward(m, data)
 
     def needs_full(self, policy: object) -> bool:
@@ -255,6 +264,86 @@ class Task(ABC, Generic[ObsT]):
 
         return RolloutConfig(**{**self.defaults(), **given})
 
+    @overload
+    def resolve(self, cfg: DatagenConfig) -> DatagenConfig: ...
+
+    @overload
+    def resolve(self, cfg: EvalConfig) -> EvalConfig: ...
+
+    def resolve(self, cfg: DatagenConfig | EvalConfig) -> DatagenConfig | EvalConfig:
+        """``cfg`` with the defaults this task gives filled in (the episode settings, feature
+        and expert settings of data generation, the style count of a styled input), checked
+        against what the task has (styles, dynamics randomisation, aggregation strategies).
+        The settings objects stay plain data: they never build a task.
+
+        Raises:
+            ConfigError: ``cfg`` asks for something this task does not have.
+        """
+        if not isinstance(cfg, DatagenConfig):
+            self.check_style(cfg.style)
+            return cfg
+        given = {
+            **self.datagen_defaults(),
+            "features": self.default_features(),
+            "expert": self.default_expert_config(),
+        }
+        filled = {k: v for k, v in given.items() if getattr(cfg, k) is None}
+        if cfg.randomize_dynamics and self.dynamics_ranges() is None:
+            raise ConfigError(f"the {self.robot}'s {self.name} task has no dynamics randomisation")
+        if cfg.handover_model is not None and cfg.aggregation not in self.aggregations:
+            raise ConfigError(
+                f"the {self.robot}'s task supports aggregation "
+                f"{', '.join(self.aggregations)}, not {cfg.aggregation!r}"
+            )
+        features = filled.get("features", cfg.features)
+        if cfg.styles:
+            self.parse_styles(cfg.styles)  # unknown names stop here
+            n = len(self.styles())
+            if getattr(features, "n_styles", n) != n:
+                filled["features"] = replace(features, n_styles=n)
+        return replace(cfg, **filled) if filled else cfg
+
+    def style_names(self, cfg: DatagenConfig) -> tuple[str, ...]:
+        """The styles ``cfg``'s episodes draw from (empty: unstyled)."""
+        return self.parse_styles(cfg.styles) if cfg.styles else ()
+
+    def flag_settings(self) -> dict[str, tuple[type, dict[str, Any]]]:
+        """The settings that ``datagen`` builds from its flags for this task: by
+        :class:`sim.config.DatagenConfig` field, the settings class and the values fixed for
+        data generation; empty for a task that reads none."""
+        return {}
+
+    def default_scene(self) -> Scene:
+        """The scene ``rollout`` runs when neither a seed nor a goal is given."""
+        return self.scene(DEFAULT_SCENE_SEED)
+
+    def scene_for_goal(
+        self, goal_text: str | None, obstacles: int | None, seed: int | None
+    ) -> Scene:
+        """The scene of a goal given as text (``--goal``) among ``obstacles`` random obstacles
+        drawn from ``seed``.
+
+        Raises:
+            ConfigError: the task takes no goal, or the goal is malformed, out of reach or
+                blocked.
+        """
+        raise ConfigError(
+            f"the {self.robot}'s {self.name} task takes no --goal or --obstacles: its scenes "
+            "are drawn from a seed (the scenes datagen and evaluate use)"
+        )
+
+    def deploy_source(
+        self, stage: Stage[ObsT], model_path: Path | None, *, dry_run: bool = False
+    ) -> PFNNTargetSource:
+        """The target source ``deploy`` streams on ``stage``: the PFNN of ``model_path`` (None:
+        the shipped one) fed the measured state; ``dry_run``: into a mock rig without a real
+        base state.
+
+        Raises:
+            ConfigError: the task cannot be deployed.
+        """
+        raise ConfigError(f"the {self.robot}'s {self.name} task has no deploy")
+
     def defaults(self) -> dict[str, float]:
         """The task's own episode settings (:attr:`episode_defaults`)."""
         return dict(self.episode_defaults)
@@ -292,40 +381,8 @@ class Task(ABC, Generic[ObsT]):
         }
 
 
-_FACTORIES: dict[str, Callable[[], Task[Any]]] = {}
-
-
-def register(robot: str, factory: Callable[[], Task[Any]]) -> None:
-    """Make ``factory`` the task that ``--robot robot`` picks."""
-    _FACTORIES[robot] = factory
-
-
-def task_for(robot: str) -> Task[Any]:
-    """The task of ``robot``.
-
-    Raises:
-        ConfigError: no task for ``robot``.
-    """
-    _load_builtin()
-    if robot not in _FACTORIES:
-        known = ", ".join(sorted(_FACTORIES)) or "none"
-        raise ConfigError(f"no task for robot {robot!r}; tasks exist for: {known}")
-    return _FACTORIES[robot]()
-
-
 def draw_style(names: Sequence[str], seed: int) -> str:
     """The style of episode ``seed``, uniform over ``names`` (its own stream, so the episode's
     scene and action noise are those of an unstyled run)."""
     rng = np.random.default_rng([seed, 2])
     return str(names[int(rng.integers(len(names)))])
-
-
-def task_robots() -> tuple[str, ...]:
-    """Robots that have a task."""
-    _load_builtin()
-    return tuple(sorted(_FACTORIES))
-
-
-def _load_builtin() -> None:
-    import sim.arm.task
-    import sim.legged.task  # noqa: F401

@@ -199,3 +199,89 @@ def test_at_run_time_the_runtime_and_hardware_load_neither_torch_nor_mujoco() ->
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "", out.stdout
+
+
+LIBRARY = ("robopfnn", "sim", "hardware", "models_xml")
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Library module -> the library modules it imports (the longest imported name that is a
+    module of this repository; imports inside functions count, ``TYPE_CHECKING`` ones not)."""
+    graph: dict[str, set[str]] = {}
+    for pkg in LIBRARY:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            me = module_name(path)
+            edges = graph.setdefault(me, set())
+            for imp in imports_of(path):
+                parts = imp.module.split(".")
+                for n in range(len(parts), 0, -1):
+                    src = source_of(".".join(parts[:n]))
+                    if src is not None:
+                        if module_name(src) != me:
+                            edges.add(module_name(src))
+                        break
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_cycle() -> None:
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycle_among_library_modules() -> None:
+    graph = import_graph()
+    assert len(graph) > 100 and graph["sim.arm.task"] >= {"sim.task", "sim.arm.scenes"}
+    assert cycles(graph) == []
+
+
+@pytest.mark.timeout(120)
+def test_the_seam_and_the_cli_help_import_no_simulator() -> None:
+    """Listing tasks or asking for help imports neither mujoco nor numba (a fresh interpreter)."""
+    code = (
+        "import contextlib, io, sys\n"
+        "import sim.task, sim.registry\n"
+        "assert 'arm' in sim.registry.task_names()\n"
+        "from robopfnn.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    assert main(['--help']) == 0\n"
+        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules} & {'mujoco', 'numba'})))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == ""

@@ -21,6 +21,7 @@ wire time) is the transport's business (:mod:`hardware.mock_rig.rig`).
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
 from hardware import protocol as proto
@@ -104,95 +105,217 @@ def answer(pkt: proto.Packet, servos: list[Device], t: float, reboot_time_s: flo
 
 def _answer(pkt: proto.Packet, servos: list[Device], t: float, reboot_time_s: float
             ) -> list[Reply]:
-    inst, p = pkt.instruction, pkt.params
-    by_id = {s.id: s for s in servos}
-    replies: list[Reply] = []
-    broadcast = pkt.id == proto.BROADCAST_ID
-    targets = servos if broadcast else ([by_id[pkt.id]] if pkt.id in by_id else [])
+    """The status packets, before any corruption, that ``servos`` send in reply to ``pkt`` at
+    time ``t`` [s] (see :func:`answer`)."""
+    req = _Request.start(pkt, servos, t, reboot_time_s)
+    handler = _HANDLERS.get(pkt.instruction)
+    if handler is None or not handler(req):
+        for s in req.targets:
+            if not req.broadcast:
+                req.reply(s, StatusError.INSTRUCTION | s.alert())
+    return req.replies
 
-    def reply(s: Device, error: int, data: bytes = b"") -> None:
+
+@dataclass
+class _Request:
+    """One instruction packet being answered: its parameters, whom it addresses (those that
+    support it), the time [s] and the replies so far."""
+
+    params: bytes
+    broadcast: bool
+    by_id: dict[int, Device]
+    targets: list[Device]
+    t: float
+    reboot_time_s: float
+    replies: list[Reply] = field(default_factory=list)
+
+    @classmethod
+    def start(cls, pkt: proto.Packet, servos: list[Device], t: float, reboot_time_s: float
+              ) -> _Request:
+        """The request of ``pkt`` to ``servos``; an addressed device whose firmware lacks the
+        instruction answers Instruction Error here and drops out of ``targets``."""
+        by_id = {s.id: s for s in servos}
+        broadcast = pkt.id == proto.BROADCAST_ID
+        targets = servos if broadcast else ([by_id[pkt.id]] if pkt.id in by_id else [])
+        req = cls(pkt.params, broadcast, by_id, targets, t, reboot_time_s)
+        for s in [s for s in targets if not s.supports(pkt.instruction)]:
+            if not broadcast:
+                req.reply(s, StatusError.INSTRUCTION | s.alert())
+        req.targets = [s for s in targets if s.supports(pkt.instruction)]
+        return req
+
+    @property
+    def servos_only(self) -> list[VirtualServo]:
+        """The targets that are servos: the rest answer Ping, Read, Write and Sync/Bulk
+        Read/Write only (``supports()`` says so)."""
+        return [s for s in self.targets if isinstance(s, VirtualServo)]
+
+    def reply(self, s: Device, error: int, data: bytes = b"") -> None:
+        """Queue ``s``'s status packet with ``error`` and ``data``, unless ``s`` is silent."""
         if not s.silent:
-            replies.append(Reply(s, proto.status_packet(s.id, error, data)))
+            self.replies.append(Reply(s, proto.status_packet(s.id, error, data)))
 
-    for s in [s for s in targets if not s.supports(inst)]:
-        if not broadcast:
-            reply(s, StatusError.INSTRUCTION | s.alert())
-    targets = [s for s in targets if s.supports(inst)]
-    servos_only = [s for s in targets if isinstance(s, VirtualServo)]  # the rest answer Ping,
-    # Read, Write and Sync/Bulk Read/Write only (supports() says so)
 
-    if inst == proto.Instruction.PING:
-        for s in sorted(targets, key=lambda s: s.id):
-            reply(s, s.alert(), s.ping_data())
-    elif inst == proto.Instruction.READ and len(p) == 4 and not broadcast:
-        for s in targets:
-            err, data = s.read(_u16(p, 0), _u16(p, 2))
-            if _level_ok(s, True):
-                reply(s, err, data)
-    elif inst == proto.Instruction.WRITE and len(p) > 2:
-        for s in targets:
-            err = s.write(_u16(p, 0), bytes(p[2:]), t)
-            if not broadcast and _level_ok(s, False):
-                reply(s, err)
-    elif inst == proto.Instruction.REG_WRITE and len(p) > 2:
-        for v in servos_only:
-            err = v.reg_write(_u16(p, 0), bytes(p[2:]))
-            if not broadcast and _level_ok(v, False):
-                reply(v, err)
-    elif inst == proto.Instruction.ACTION:
-        for s in servos_only:
-            s.action(t)
-            if not broadcast and _level_ok(s, False):
-                reply(s, s.alert())
-    elif inst == proto.Instruction.REBOOT:
-        for s in servos_only:
-            if not broadcast:
-                reply(s, 0)
-            s.reboot(t, reboot_time_s)
-    elif inst == proto.Instruction.FACTORY_RESET and len(p) == 1:
-        if broadcast and p[0] == 0xFF:
-            return replies
-        for s in servos_only:
-            if not broadcast:
-                reply(s, s.alert())
-            s.factory_reset(p[0])
-    elif inst == proto.Instruction.CLEAR:
-        for s in servos_only:
-            if bytes(p) == proto.CLEAR_MULTI_TURN:
-                err = s.clear_multi_turn()
-            else:
-                err = StatusError.DATA_RANGE | s.alert()
-            if not broadcast:
-                reply(s, err)
-    elif inst == proto.Instruction.SYNC_WRITE and broadcast and len(p) >= 4:
-        address, length = _u16(p, 0), _u16(p, 2)
-        for k in range(4, len(p) - length, length + 1):
-            dst = by_id.get(p[k])
-            if dst is not None:
-                dst.write(address, bytes(p[k + 1 : k + 1 + length]), t)
-    elif inst == proto.Instruction.BULK_WRITE and broadcast:
-        k = 0
-        while k + 5 <= len(p):
-            address, length = _u16(p, k + 1), _u16(p, k + 3)
-            dst = by_id.get(p[k])
-            if dst is not None:
-                dst.write(address, bytes(p[k + 5 : k + 5 + length]), t)
-            k += 5 + length
-    elif inst == proto.Instruction.SYNC_READ and broadcast and len(p) >= 4:
-        address, length = _u16(p, 0), _u16(p, 2)
-        _chain([(i, address, length) for i in p[4:]], by_id, replies)
-    elif inst == proto.Instruction.BULK_READ and broadcast:
-        _chain(_bulk_reads(p), by_id, replies)
-    elif inst == proto.Instruction.FAST_SYNC_READ and broadcast and len(p) >= 4:
-        address, length = _u16(p, 0), _u16(p, 2)
-        _fast_chain([(i, address, length) for i in p[4:]], by_id, replies)
-    elif inst == proto.Instruction.FAST_BULK_READ and broadcast:
-        _fast_chain(_bulk_reads(p), by_id, replies)
-    else:
-        for s in targets:
-            if not broadcast:
-                reply(s, StatusError.INSTRUCTION | s.alert())
-    return replies
+# Each handler answers one instruction and returns False where its parameters or addressing
+# do not fit it (the caller then answers Instruction Error).
+
+
+def _ping(r: _Request) -> bool:
+    for s in sorted(r.targets, key=lambda s: s.id):
+        r.reply(s, s.alert(), s.ping_data())
+    return True
+
+
+def _read(r: _Request) -> bool:
+    p = r.params
+    if len(p) != 4 or r.broadcast:
+        return False
+    for s in r.targets:
+        err, data = s.read(_u16(p, 0), _u16(p, 2))
+        if _level_ok(s, True):
+            r.reply(s, err, data)
+    return True
+
+
+def _write(r: _Request) -> bool:
+    p = r.params
+    if len(p) <= 2:
+        return False
+    for s in r.targets:
+        err = s.write(_u16(p, 0), bytes(p[2:]), r.t)
+        if not r.broadcast and _level_ok(s, False):
+            r.reply(s, err)
+    return True
+
+
+def _reg_write(r: _Request) -> bool:
+    p = r.params
+    if len(p) <= 2:
+        return False
+    for v in r.servos_only:
+        err = v.reg_write(_u16(p, 0), bytes(p[2:]))
+        if not r.broadcast and _level_ok(v, False):
+            r.reply(v, err)
+    return True
+
+
+def _action(r: _Request) -> bool:
+    for s in r.servos_only:
+        s.action(r.t)
+        if not r.broadcast and _level_ok(s, False):
+            r.reply(s, s.alert())
+    return True
+
+
+def _reboot(r: _Request) -> bool:
+    for s in r.servos_only:
+        if not r.broadcast:
+            r.reply(s, 0)
+        s.reboot(r.t, r.reboot_time_s)
+    return True
+
+
+def _factory_reset(r: _Request) -> bool:
+    p = r.params
+    if len(p) != 1:
+        return False
+    if r.broadcast and p[0] == 0xFF:
+        return True  # ignored (X-series firmware 42+)
+    for s in r.servos_only:
+        if not r.broadcast:
+            r.reply(s, s.alert())
+        s.factory_reset(p[0])
+    return True
+
+
+def _clear(r: _Request) -> bool:
+    for s in r.servos_only:
+        if bytes(r.params) == proto.CLEAR_MULTI_TURN:
+            err = s.clear_multi_turn()
+        else:
+            err = StatusError.DATA_RANGE | s.alert()
+        if not r.broadcast:
+            r.reply(s, err)
+    return True
+
+
+def _sync_write(r: _Request) -> bool:
+    p = r.params
+    if not r.broadcast or len(p) < 4:
+        return False
+    address, length = _u16(p, 0), _u16(p, 2)
+    for k in range(4, len(p) - length, length + 1):
+        dst = r.by_id.get(p[k])
+        if dst is not None:
+            dst.write(address, bytes(p[k + 1 : k + 1 + length]), r.t)
+    return True
+
+
+def _bulk_write(r: _Request) -> bool:
+    p = r.params
+    if not r.broadcast:
+        return False
+    k = 0
+    while k + 5 <= len(p):
+        address, length = _u16(p, k + 1), _u16(p, k + 3)
+        dst = r.by_id.get(p[k])
+        if dst is not None:
+            dst.write(address, bytes(p[k + 5 : k + 5 + length]), r.t)
+        k += 5 + length
+    return True
+
+
+def _sync_reads(p: bytes) -> list[tuple[int, int, int]]:
+    """(id, address, length) of each servo in Sync Read parameters."""
+    address, length = _u16(p, 0), _u16(p, 2)
+    return [(i, address, length) for i in p[4:]]
+
+
+def _sync_read(r: _Request) -> bool:
+    if not r.broadcast or len(r.params) < 4:
+        return False
+    _chain(_sync_reads(r.params), r.by_id, r.replies)
+    return True
+
+
+def _bulk_read(r: _Request) -> bool:
+    if not r.broadcast:
+        return False
+    _chain(_bulk_reads(r.params), r.by_id, r.replies)
+    return True
+
+
+def _fast_sync_read(r: _Request) -> bool:
+    if not r.broadcast or len(r.params) < 4:
+        return False
+    _fast_chain(_sync_reads(r.params), r.by_id, r.replies)
+    return True
+
+
+def _fast_bulk_read(r: _Request) -> bool:
+    if not r.broadcast:
+        return False
+    _fast_chain(_bulk_reads(r.params), r.by_id, r.replies)
+    return True
+
+
+_HANDLERS: dict[int, Callable[[_Request], bool]] = {
+    proto.Instruction.PING: _ping,
+    proto.Instruction.READ: _read,
+    proto.Instruction.WRITE: _write,
+    proto.Instruction.REG_WRITE: _reg_write,
+    proto.Instruction.ACTION: _action,
+    proto.Instruction.REBOOT: _reboot,
+    proto.Instruction.FACTORY_RESET: _factory_reset,
+    proto.Instruction.CLEAR: _clear,
+    proto.Instruction.SYNC_WRITE: _sync_write,
+    proto.Instruction.BULK_WRITE: _bulk_write,
+    proto.Instruction.SYNC_READ: _sync_read,
+    proto.Instruction.BULK_READ: _bulk_read,
+    proto.Instruction.FAST_SYNC_READ: _fast_sync_read,
+    proto.Instruction.FAST_BULK_READ: _fast_bulk_read,
+}
+"""The handler of each instruction the bus knows (any other gets Instruction Error)."""
 
 
 def _chain(reads: list[tuple[int, int, int]], by_id: dict[int, Device],

@@ -71,6 +71,11 @@ def build_parser() -> Parser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    for command in sub.choices.values():  # the global flags also where a user types them
+        command.add_argument(
+            "-v", "--verbose", action="count", default=argparse.SUPPRESS,
+            help="more log output (-vv for debug)",
+        )  # fmt: skip
     return parser
 
 

@@ -49,7 +49,6 @@ from robopfnn.errors import ConfigError, HardwareError
 from robopfnn.params import add_flags, check_fields, from_args, param
 
 if TYPE_CHECKING:
-    import numpy as np
 
     from hardware.servo_map import ServoMap
     from sim.scene import Scene
@@ -134,8 +133,19 @@ def _servo_id(text: str) -> int:
     return v
 
 
-def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+if TYPE_CHECKING:
+    Subparsers = argparse._SubParsersAction[argparse.ArgumentParser]
+
+
+def register(sub: Subparsers) -> None:
     """Add ``scan``, ``calibrate``, ``mock-rig`` and ``deploy``."""
+    _register_scan(sub)
+    _register_calibrate(sub)
+    _register_mock_rig(sub)
+    _register_deploy(sub)
+
+
+def _register_scan(sub: Subparsers) -> None:
     p = sub.add_parser("scan", help="list the Dynamixel servos on a port (broadcast ping)")
     p.add_argument("--port", required=True, help="serial device or pyserial URL")
     add_flags(p, PortFlags)
@@ -148,6 +158,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="try every supported baud rate and report where servos answer")
     p.set_defaults(func=_cmd_scan)
 
+
+def _register_calibrate(sub: Subparsers) -> None:
     p = sub.add_parser(
         "calibrate", help="record servo zero offsets into your own servos.toml",
         description="Torque off, you put the robot in the calibration pose, the present "
@@ -170,6 +182,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--yes", action="store_true", help="do not wait for Enter")
     p.set_defaults(func=_cmd_calibrate)
 
+
+def _register_mock_rig(sub: Subparsers) -> None:
     p = sub.add_parser(
         "mock-rig", help="serve virtual servos on a pty (prints its path)",
         description="Virtual Dynamixel X servos behind a pseudo-terminal; the first stdout "
@@ -202,6 +216,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_flags(p, SceneFlags)
     p.set_defaults(func=_cmd_mock_rig)
 
+
+def _register_deploy(sub: Subparsers) -> None:
     p = sub.add_parser("deploy", help="stream controller targets to a servo rig")
     p.add_argument("--robot", required=True)
     p.add_argument("--servo-map", type=in_file(), default=None, metavar="PATH",
@@ -394,8 +410,7 @@ def _scene(robot: str, goal_text: str | None, flags: SceneFlags) -> Scene | None
     the task's scene S (``rollout --seed S``), ``--goal`` the goal among ``--obstacles``
     random obstacles of ``--seed`` (``rollout --goal ... --obstacles N --seed S``); None when
     neither is given."""
-    from sim.arm.goals import parse_goal, scene_for_goal
-    from sim.task import task_for
+    from sim.registry import task_for
 
     if flags.scene_seed is not None:
         if goal_text is not None:
@@ -409,11 +424,7 @@ def _scene(robot: str, goal_text: str | None, flags: SceneFlags) -> Scene | None
         if flags.obstacles:
             raise ConfigError("--obstacles places obstacles around a goal: it needs --goal")
         return None
-    if robot != "arm":
-        raise ConfigError(f"--goal places the arm's goal; a {robot} scene is drawn from "
-                          "--scene-seed S")
-    return scene_for_goal(robot, parse_goal(goal_text), obstacles=flags.obstacles,
-                          seed=flags.seed)
+    return task_for(robot).scene_for_goal(goal_text, flags.obstacles, flags.seed)
 
 
 def _cmd_mock_rig(args: argparse.Namespace) -> int:
@@ -521,111 +532,27 @@ def _model_rate_hz(robot: str, model_path: Path | None) -> float:
         return 100.0
 
 
-def _goal_verdict(scene: Scene, q_rows: np.ndarray, base_rows: np.ndarray | None = None
-                  ) -> dict[str, Any]:
-    """The task's judge on the measured joint angles ``q_rows`` (T, n) [rad] (every tick and,
-    last, the state the controller stopped at) and, for a floating base, the base's estimated
-    position and orientation ``base_rows`` (T, 7), through a kinematic copy of ``scene``:
-    ``reached`` (final error within the task's tolerance), ``final_error_m``,
-    ``min_clearance_m``, ``obstacle_contact_ticks``, ``success`` (the task's rule: reached,
-    no obstacle contact, no fall) and, of the ticks judged a fall, ``fall_ticks``,
-    ``first_fall_tick`` and ``fall_floor_geoms`` (robot geom name -> fall ticks it touched the
-    floor in)."""
-    import mujoco
-    import numpy as np
-
-    from sim.task import task_for
-
-    task = task_for(scene.robot)
-    cfg = task.rollout_config()
-    stage = task.stage(scene)
-    model = stage.model
-    data = mujoco.MjData(model)
-    adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
-    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
-    free_adr = int(model.jnt_qposadr[free[0]]) if len(free) else 0
-    stage.begin(cfg.settings())
-    contacts, falls, clearance, error = 0, 0, float("inf"), float("nan")
-    from sim.env import GeomClasses
-
-    classes = GeomClasses(model)
-    first_fall: int | None = None
-    on_floor: dict[str, int] = {}  # robot geoms on the floor in fall ticks, by name
-    for k, q in enumerate(np.atleast_2d(q_rows)):
-        data.qpos[adr] = q
-        if base_rows is not None:
-            data.qpos[free_adr : free_adr + 7] = base_rows[k]
-        mujoco.mj_fwdPosition(model, data)  # kinematics and collision: no dynamics
-        v = stage.judge(data, stage.observe(data))
-        contacts += int(v.obstacle_contact)
-        falls += int(v.fell)
-        if v.fell:
-            first_fall = k if first_fall is None else first_fall
-            for name in set(_robot_geoms_on_floor(model, data, classes)):
-                on_floor[name] = on_floor.get(name, 0) + 1
-        clearance = min(clearance, v.clearance_m)
-        error = v.error_m
-    reached = bool(error < cfg.tolerance_m)
-    return {"reached": reached, "final_error_m": error, "tolerance_m": cfg.tolerance_m,
-            "min_clearance_m": clearance, "obstacle_contact_ticks": contacts,
-            "success": bool(stage.success(reached, contacts, falls)), "goal": list(scene.goal),
-            "fall_ticks": falls, "first_fall_tick": first_fall, "fall_floor_geoms": on_floor,
-            "obstacles": len(scene.obstacles), "scene_seed": scene.seed}
 
 
-def _robot_geoms_on_floor(model: Any, data: Any, classes: Any) -> list[str]:
-    """Names of the robot geoms touching the floor now (what a fall tick shows);
-    ``classes``: the model's ``sim.env.GeomClasses``."""
-    names = []
-    for i in range(data.ncon):
-        c = data.contact[i]
-        if c.dist > 0:
-            continue
-        for mine, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
-            if classes.is_robot[mine] and classes.is_floor[other]:
-                names.append(model.geom(int(mine)).name or f"geom{int(mine)}")
-    return names
 
 
-def _pfnn_source(robot: str, scene: Scene, goal_text: str | None, flags: SceneFlags,
-                 model_path: Path | None, dry_run: bool = False) -> Any:
-    """The PFNN target source on ``scene``: ``sim.deploy.make_target_source`` for a goal,
-    the same source on the task's scene of ``--scene-seed`` otherwise."""
-    import numpy as np
+def _pfnn_source(robot: str, scene: Scene, model_path: Path | None, dry_run: bool = False) -> Any:
+    """The task's PFNN target source on ``scene`` (:meth:`sim.task.Task.deploy_source`)."""
+    from sim.registry import task_for
 
+    task = task_for(robot)
+    return task.deploy_source(task.stage(scene), model_path, dry_run=dry_run)
+
+
+def _require_sim_seam() -> None:
+    """Refuse a PFNN deploy where the simulation side does not import, pointing to the way
+    that needs none (a recorded trajectory)."""
     try:
-        from sim.deploy import PFNNTargetSource, make_target_source
+        import sim.deploy  # noqa: F401 - the seam every task's source is built on
     except ImportError as exc:
         raise ConfigError(
-            f"the PFNN target source (sim.deploy.make_target_source) is unavailable: {exc}; "
-            "use --trajectory FILE"
+            f"the PFNN target source (sim.deploy) is unavailable: {exc}; use --trajectory FILE"
         ) from None
-    if goal_text is not None:
-        return make_target_source(robot, np.asarray(scene.goal), model_path,
-                                  obstacles=flags.obstacles, seed=flags.seed)
-    from sim.task import task_for
-
-    stage = task_for(robot).stage(scene)
-    if robot == "arm":
-        return PFNNTargetSource(stage, stage.pfnn(model_path))
-    from sim.deploy import StandUp
-
-    # the servos are limp until the bus is configured: first up to the start pose
-    dt = stage.task.rollout_config().control_period_s
-    stand = StandUp(np.asarray(scene.q_start, dtype=float), dt)
-    log.info("standing up to the start pose for %.1f s before the PFNN walks", stand.ticks * dt)
-    if not dry_run:
-        from sim.deploy import imu_odometry
-
-        # the OpenCR's IMU is connected once the bus is open (_connect_imu)
-        policy = stage.pfnn(model_path)
-        return PFNNTargetSource(stage, policy, base_state=imu_odometry(stage, policy),
-                                stand_up=stand)
-    from sim.deploy import StandingBase
-
-    log.warning("dry run of a legged robot: its base is held at the scene's start pose")
-    return PFNNTargetSource(stage, stage.pfnn(model_path), base_state=StandingBase(stage.model),
-                            stand_up=stand)
 
 
 def _connect_imu(source: Any, bus: Any, imu_id: int | None) -> None:
@@ -673,18 +600,48 @@ def _one_blas_thread() -> bool:
 def _cmd_deploy(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from hardware.bus import Bus
     from hardware.log import load_log
     from hardware.log_plot import plot_log
-    from hardware.mock_rig import Fault, MockRig, MockRigConfig
-    from hardware.port import open_port
-    from hardware.stream import StopReason, StreamConfig, Streamer, TargetSource
-    from hardware.trajectory import TrajectorySource, load_trajectory
-    from robopfnn.cli._paths import check_output_file
+    from hardware.stream import StopReason
 
     flags: SceneFlags = from_args(SceneFlags, args)
-    port_flags: PortFlags = from_args(PortFlags, args)
     dflags: DeployFlags = from_args(DeployFlags, args)
+    _check_deploy_flags(args, flags)
+    servo_map = _servo_map(args.robot, args.servo_map)
+    _check_mjcf(servo_map)
+    _one_blas_thread()
+    source, rate, what, scene = _deploy_source(args, flags, dflags, servo_map)
+    last: list[np.ndarray] = []
+
+    def measured(q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
+        last[:] = [np.array(q, dtype=float)]  # the state the source last saw (logged or not)
+        return source(q, dq)
+
+    result, bus_stats = _stream(args, measured, source, servo_map, rate, what, scene is not None)
+    summary = result.summary()
+    summary["bus_stats"] = bus_stats
+    summary["config"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
+                         if k != "func"}
+    lg = load_log(args.log)
+    verdict = None
+    if scene is not None:
+        verdict = _deploy_verdict(scene, source, lg, last, summary)
+    json_path = args.log.with_suffix(".json")
+    json_path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    png_path = args.log.with_suffix(".png")
+    plot_log(lg, png_path)
+    _print_deploy(summary, verdict, result.ticks, what, scene is not None)
+    print(f"log {args.log}, plot {png_path}, summary {json_path}")
+    if scene is not None:  # the controller must reach the goal; --max-seconds is a miss
+        ok = result.reason is StopReason.DONE and verdict is not None and verdict["success"]
+        return 0 if ok else 1
+    return 0 if result.reason.ok else 1
+
+
+def _check_deploy_flags(args: argparse.Namespace, flags: SceneFlags) -> None:
+    """Refuse contradicting deploy flags before anything is opened."""
+    from robopfnn.cli._paths import check_output_file
+
     if (args.port is None) == (not args.dry_run):
         raise ConfigError("give exactly one of --port P or --dry-run")
     wants_goal = args.goal is not None or flags.scene_seed is not None
@@ -694,32 +651,43 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
         raise ConfigError("--model drives the PFNN controller; --trajectory streams a file instead")
     if args.fault and not args.dry_run:
         raise ConfigError("--fault only works with --dry-run")
+    if args.trajectory is not None and flags.obstacles:
+        raise ConfigError("--obstacles places obstacles around a goal: it needs --goal")
     check_output_file(args.log, (".csv",), beside=(".png", ".json"))
-    servo_map = _servo_map(args.robot, args.servo_map)
-    _check_mjcf(servo_map)
-    _one_blas_thread()
-    source: TargetSource
-    scene = None
+
+
+def _deploy_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFlags,
+                   servo_map: ServoMap) -> tuple[Any, float, str, Scene | None]:
+    """What deploy streams: ``(source, rate [Hz], description, scene)``; the scene is None
+    for a recorded trajectory."""
+    from hardware.trajectory import TrajectorySource, load_trajectory
+
     if args.trajectory is not None:
-        if flags.obstacles:
-            raise ConfigError("--obstacles places obstacles around a goal: it needs --goal")
-        rate = dflags.rate or 100.0
         t_s, q = load_trajectory(args.trajectory, servo_map.joint_names)
-        source = TrajectorySource(q, t_s, rate)
-        what = f"trajectory {args.trajectory}"
-    else:
-        scene = _scene(args.robot, args.goal, flags)
-        assert scene is not None
-        source = _pfnn_source(args.robot, scene, args.goal, flags, args.model, args.dry_run)
-        rate = dflags.rate or _model_rate_hz(args.robot, args.model)
-        what = (f"PFNN to goal {', '.join(f'{v:.3f}' for v in scene.goal)}"
-                + (f" (scene seed {flags.scene_seed})" if flags.scene_seed is not None else ""))
-    last: list[np.ndarray] = []
+        rate = dflags.rate or 100.0
+        return TrajectorySource(q, t_s, rate), rate, f"trajectory {args.trajectory}", None
+    _require_sim_seam()
+    scene = _scene(args.robot, args.goal, flags)
+    assert scene is not None
+    source = _pfnn_source(args.robot, scene, args.model, args.dry_run)
+    rate = dflags.rate or _model_rate_hz(args.robot, args.model)
+    what = (f"PFNN to goal {', '.join(f'{v:.3f}' for v in scene.goal)}"
+            + (f" (scene seed {flags.scene_seed})" if flags.scene_seed is not None else ""))
+    return source, rate, what, scene
 
-    def measured(q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
-        last[:] = [np.array(q, dtype=float)]  # the state the source last saw (logged or not)
-        return source(q, dq)
 
+def _stream(args: argparse.Namespace, measured: Any, source: Any, servo_map: ServoMap,
+            rate: float, what: str, controller: bool) -> tuple[Any, dict[str, Any]]:
+    """Open the port (or an in-process mock rig with ``--dry-run``), configure the bus and
+    stream ``measured`` at ``rate``; returns the stream's result and the bus statistics.
+    ``controller``: a closed-loop controller, fed the state its targets will act on."""
+    from hardware.bus import Bus
+    from hardware.mock_rig import Fault, MockRig, MockRigConfig
+    from hardware.port import open_port
+    from hardware.stream import StreamConfig, Streamer
+
+    port_flags: PortFlags = from_args(PortFlags, args)
+    dflags: DeployFlags = from_args(DeployFlags, args)
     baud = port_flags.baud or servo_map.baudrate
     rig = None
     if args.dry_run:
@@ -740,9 +708,8 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
             bus.verify()
             _connect_imu(source, bus, args.imu_id)
             limits = bus.configure()
-            # a controller (not a recording) is fed the state its target will act on
             cfg = StreamConfig(rate_hz=rate, max_step_rad=dflags.max_step, max_ticks=max_ticks,
-                               predict_delay=scene is not None)
+                               predict_delay=controller)
             log.info("deploying %s to %s on %s", what, args.robot, port_name)
             result = Streamer(bus, cfg, args.log, limits, meta={
                 "source": what, "dry_run": bool(args.dry_run)}).run(measured)
@@ -751,44 +718,45 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
     finally:
         if rig is not None:
             rig.close()
-    summary = result.summary()
-    summary["bus_stats"] = vars(bus.stats)
-    summary["config"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
-                         if k != "func"}
-    lg = load_log(args.log)
-    verdict = None
-    if scene is not None:
-        trace = getattr(getattr(source, "base_state", None), "trace", None)
-        q_trace: list[np.ndarray] = getattr(source, "q_trace", [])
-        if trace:  # a legged robot: the joints and base the controller saw, every tick
-            rows = np.array(q_trace[: len(trace)])  # a failed IMU read ends one short
-            bases = np.array([np.r_[b.position, b.quat] for b in trace])
-            summary["base_estimate"] = {"position": trace[-1].position.tolist(),
-                                        "quat": trace[-1].quat.tolist()}
-        else:
-            rows, bases = lg.q_meas[lg.valid.all(axis=1)], None
-            if last:
-                rows = np.vstack([rows.reshape(-1, len(last[0])), last[0][None]])
-        verdict = _goal_verdict(scene, rows, bases) if len(rows) else None
-        summary.update({"reached": bool(verdict and verdict["reached"]),
-                        "final_error_m": verdict["final_error_m"] if verdict else None,
-                        "goal_verdict": verdict})
-    json_path = args.log.with_suffix(".json")
-    json_path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    png_path = args.log.with_suffix(".png")
-    plot_log(lg, png_path)
+    return result, vars(bus.stats)
+
+
+def _deploy_verdict(scene: Scene, source: Any, lg: Any, last: list[Any],
+                    summary: dict[str, Any]) -> dict[str, Any] | None:
+    """The task's judge on what the controller saw (:func:`sim.deploy.judge_trajectory`),
+    added to ``summary``: a legged robot's joints and estimated base every tick, else the
+    logged measured joints and the state the source last saw."""
+    import numpy as np
+
+    from sim.deploy import judge_trajectory
+
+    trace = getattr(getattr(source, "base_state", None), "trace", None)
+    q_trace: list[Any] = getattr(source, "q_trace", [])
+    if trace:  # a legged robot: the joints and base the controller saw, every tick
+        rows = np.array(q_trace[: len(trace)])  # a failed IMU read ends one short
+        bases = np.array([np.r_[b.position, b.quat] for b in trace])
+        summary["base_estimate"] = {"position": trace[-1].position.tolist(),
+                                    "quat": trace[-1].quat.tolist()}
+    else:
+        rows, bases = lg.q_meas[lg.valid.all(axis=1)], None
+        if last:
+            rows = np.vstack([rows.reshape(-1, len(last[0])), last[0][None]])
+    verdict = judge_trajectory(scene, rows, bases) if len(rows) else None
+    summary.update({"reached": bool(verdict and verdict["reached"]),
+                    "final_error_m": verdict["final_error_m"] if verdict else None,
+                    "goal_verdict": verdict})
+    return verdict
+
+
+def _print_deploy(summary: dict[str, Any], verdict: dict[str, Any] | None, ticks: int,
+                  what: str, to_goal: bool) -> None:
     keys = ["reason", "message", "ticks", "period_mean_s", "period_std_s", "overruns",
             "torque_off_failed", "clamped_to_limits", "step_limited"] + (
-        ["reached", "final_error_m"] if scene is not None else [])
+        ["reached", "final_error_m"] if to_goal else [])
     print(json.dumps({k: summary[k] for k in keys}))
     if verdict is not None:
         word = "reached" if verdict["reached"] else "NOT reached"
         print(f"deploy: goal {word}, final error {verdict['final_error_m'] * 100:.1f} cm, "
               f"min clearance {verdict['min_clearance_m'] * 100:.1f} cm, "
               f"{verdict['obstacle_contact_ticks']} obstacle-contact ticks "
-              f"(from the measured joints, {result.ticks} ticks, {what})")
-    print(f"log {args.log}, plot {png_path}, summary {json_path}")
-    if scene is not None:  # the controller must reach the goal; --max-seconds is a miss
-        ok = result.reason is StopReason.DONE and verdict is not None and verdict["success"]
-        return 0 if ok else 1
-    return 0 if result.reason.ok else 1
+              f"(from the measured joints, {ticks} ticks, {what})")

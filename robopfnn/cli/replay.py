@@ -178,8 +178,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _skeleton_map(skeleton: str, robot: str) -> str:
-    if robot == "arm" and skeleton != "biped":
-        raise ConfigError(f"the arm replays human clips; this one is a {skeleton} (give --map)")
+    """The shipped map name of ``skeleton`` clips (whether ``robot`` has one, the map
+    lookup says: the arm has the human's only)."""
     return SKELETON_MAPS[skeleton]
 
 

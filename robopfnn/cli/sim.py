@@ -14,7 +14,6 @@ import os
 from pathlib import Path
 from typing import Any
 
-from models_xml import ROBOTS
 from robopfnn.cli._paths import check_output_file, in_file, out_dir, out_file
 from robopfnn.errors import ConfigError
 from robopfnn.params import bounded, flag_name
@@ -31,9 +30,8 @@ def register(sub: Any) -> None:
 
 
 def _register_datagen(sub: Any) -> None:
-    from robopfnn.controller import ArmFeatureConfig
     from robopfnn.params import add_flags
-    from sim.config import DatagenConfig, ExpertConfig
+    from sim.config import DatagenConfig
 
     p = sub.add_parser(
         "datagen",
@@ -50,8 +48,8 @@ def _register_datagen(sub: Any) -> None:
         help="aggregate data with this PFNN (see --aggregation): by default it drives first "
         "and the expert's recovery after a random handover step is recorded",
     )
-    add_flags(p.add_argument_group("PFNN input (arm)"), ArmFeatureConfig)
-    add_flags(p.add_argument_group("expert (arm)"), ExpertConfig)
+    for group, cls in zip(("PFNN input (arm)", "expert (arm)"), _flag_groups(), strict=True):
+        add_flags(p.add_argument_group(group), cls)
     p.add_argument(
         "--append", type=in_file(), help="dataset whose rows are prepended to the output"
     )
@@ -68,6 +66,7 @@ def _register_datagen(sub: Any) -> None:
 def _register_rollout(sub: Any) -> None:
     from robopfnn.params import add_flags
     from sim.config import RolloutConfig
+    from sim.registry import task_names
 
     r = sub.add_parser(
         "rollout",
@@ -78,7 +77,7 @@ def _register_rollout(sub: Any) -> None:
         "datagen and evaluate exactly; without --model the shipped default model. Prints one "
         "line; --json writes the summary (keys: " + ", ".join(ROLLOUT_KEYS) + ", ...).",
     )
-    r.add_argument("--robot", default="arm", choices=ROBOTS, help="robot [arm]")
+    r.add_argument("--robot", default="arm", choices=task_names(), help="robot (its task) [arm]")
     r.add_argument(
         "--goal",
         help="goal X,Y,Z in metres (world frame): the arm's end effector, or a legged robot's "
@@ -135,29 +134,27 @@ def _register_evaluate(sub: Any) -> None:
 
 
 def _datagen(args: argparse.Namespace) -> int:
-    from robopfnn.controller import ArmFeatureConfig
     from robopfnn.dataset import Dataset
     from robopfnn.params import from_args
-    from sim.arm.expert import ExpertConfig
     from sim.datagen import DatagenConfig, generate
+    from sim.registry import task_for
 
-    arm: dict[str, Any] = {}
-    if args.robot == "arm":
-        arm = {
-            "features": from_args(ArmFeatureConfig, args, guide="field"),
-            "expert": from_args(ExpertConfig, args),
-        }
-    else:
-        _refuse_arm_flags(args)
+    if args.append is None and args.append_stride != 1:
+        raise ConfigError("--append-stride thins the rows of --append: give --append too")
+    base = None if args.append is None else Dataset.load(args.append).every(args.append_stride)
+    task = task_for(args.robot)
+    own = task.flag_settings()
+    mine = {cls for cls, _ in own.values()}
+    for cls in _flag_groups():
+        if cls not in mine:
+            _refuse_flags(args, cls)
     cfg = from_args(
         DatagenConfig,
         args,
         handover_model=None if args.handover_model is None else str(args.handover_model),
-        **arm,
+        **{name: from_args(cls, args, **fixed) for name, (cls, fixed) in own.items()},
     )
-    if args.append is None and args.append_stride != 1:
-        raise ConfigError("--append-stride thins the rows of --append: give --append too")
-    base = None if args.append is None else Dataset.load(args.append).every(args.append_stride)
+    cfg = task.resolve(cfg)  # the task's defaults and checks, before any episode
     ds, outcomes = generate(cfg, args.output, append=base)
     ok = sum(o.ok for o in outcomes)
     print(
@@ -166,15 +163,20 @@ def _datagen(args: argparse.Namespace) -> int:
     return 0
 
 
-def _refuse_arm_flags(args: argparse.Namespace) -> None:
-    """The arm's feature and expert flags mean nothing for another robot: refuse them."""
+def _flag_groups() -> tuple[type, ...]:
+    """The settings classes whose flags ``datagen`` offers beside its own (each task says
+    which it reads: :meth:`sim.task.Task.flag_settings`)."""
     from robopfnn.controller import ArmFeatureConfig
     from sim.config import ExpertConfig
 
-    for cls in (ArmFeatureConfig, ExpertConfig):
-        for f in dataclasses.fields(cls):
-            if "bound" in f.metadata and getattr(args, f.name, f.default) != f.default:
-                raise ConfigError(f"{flag_name(f)} is a flag of the arm, not of {args.robot!r}")
+    return (ArmFeatureConfig, ExpertConfig)
+
+
+def _refuse_flags(args: argparse.Namespace, cls: type) -> None:
+    """Flags of ``cls`` mean nothing for a task that does not read them: refuse them."""
+    for f in dataclasses.fields(cls):
+        if "bound" in f.metadata and getattr(args, f.name, f.default) != f.default:
+            raise ConfigError(f"{flag_name(f)} is not a flag of the {args.robot}'s task")
 
 
 def _check_model_file(path: Path, robot: str) -> None:
@@ -190,29 +192,18 @@ def _check_model_file(path: Path, robot: str) -> None:
 
 def _rollout_scene(args: argparse.Namespace, task: Any) -> Any:
     """The scene: ``--seed`` alone is the task's scene of that seed (as datagen and evaluate
-    draw it); otherwise the goal (or the default one) among ``--obstacles``."""
-    from sim.arm.goals import parse_goal, scene_for_goal
-
-    if args.goal is None and args.obstacles is None and args.seed is not None:
-        return task.scene(args.seed)
-    if args.robot != "arm":
-        from sim.arm.goals import DEFAULT_SCENE_SEED
-
-        if args.goal is not None or args.obstacles is not None:
-            raise ConfigError(
-                f"--goal and --obstacles place the arm's goal; a {args.robot} scene is drawn "
-                "from --seed S (the scene datagen and evaluate use)"
-            )
-        return task.scene(DEFAULT_SCENE_SEED)
-    goal = parse_goal(args.goal) if args.goal is not None else None
-    return scene_for_goal(args.robot, goal, obstacles=args.obstacles, seed=args.seed)
+    draw it); ``--goal`` or ``--obstacles`` ask the task for a goal among obstacles; neither,
+    the task's default scene."""
+    if args.goal is None and args.obstacles is None:
+        return task.default_scene() if args.seed is None else task.scene(args.seed)
+    return task.scene_for_goal(args.goal, args.obstacles, args.seed)
 
 
 def _rollout(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from sim.registry import task_for
     from sim.render import VideoRecorder
     from sim.rollout import run_episode
-    from sim.task import task_for
 
     if args.model is not None and not args.expert:
         _check_model_file(args.model, args.robot)  # before any scene is built
@@ -269,8 +260,9 @@ def _rollout(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from robopfnn.params import from_args
     from sim.evaluate import EvalConfig, evaluate
+    from sim.registry import task_for
 
-    cfg = from_args(EvalConfig, args)
+    cfg = task_for(args.robot).resolve(from_args(EvalConfig, args))
     if args.model is not None:
         _check_model_file(args.model, cfg.robot)
     for name in ("report.json", "report.md", "report.png"):

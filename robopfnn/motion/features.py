@@ -33,10 +33,10 @@ import numpy as np
 
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.motion.clip import UP_AXIS, Clip, common_label_kinds, ground, label_vocabulary, mirror
 from robopfnn.motion.clip import resample as resample_clip
-from robopfnn.motion.phase_label import TWO_PI
 from robopfnn.motion.trajectory import local_trajectory, root_motion, sample_offsets, to_root_frame
 
 log = logging.getLogger(__name__)

@@ -32,10 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import TWO_PI
 from robopfnn.motion.contacts import onsets
 from robopfnn.motion.trajectory import gaussian_smooth
-
-TWO_PI = 2.0 * np.pi
 
 
 @dataclass(frozen=True)

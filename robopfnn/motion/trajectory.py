@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from robopfnn.geometry import wrap_angles
+
 
 def sample_offsets(fps: float, n_samples: int = 12, window_s: float = 1.0) -> np.ndarray:
     """Frame offsets of the trajectory samples, ``(n_samples,)`` ints.
@@ -89,11 +91,6 @@ def yaw(direction: np.ndarray) -> np.ndarray:
     return np.arctan2(direction[..., 1], direction[..., 0])
 
 
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped into ``[-pi, pi)``."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
-
-
 def root_motion(positions: np.ndarray, directions: np.ndarray, frames: np.ndarray) -> np.ndarray:
     """Root displacement from each frame to the next, in the current root frame.
 
@@ -103,7 +100,7 @@ def root_motion(positions: np.ndarray, directions: np.ndarray, frames: np.ndarra
     frames = np.asarray(frames, dtype=np.int64)
     d0 = directions[frames]
     step = to_local(positions[frames + 1] - positions[frames], d0)
-    dyaw = wrap_angle(yaw(directions[frames + 1]) - yaw(d0))
+    dyaw = wrap_angles(yaw(directions[frames + 1]) - yaw(d0))
     return np.concatenate([step, dyaw[:, None]], axis=1)
 
 

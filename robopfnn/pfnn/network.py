@@ -27,7 +27,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from robopfnn.pfnn.phase import N_CONTROL, TWO_PI
+from robopfnn.geometry import TWO_PI
+from robopfnn.pfnn.phase import N_CONTROL
 
 
 def phase_coefficients_torch(phase: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:

@@ -29,9 +29,10 @@ from typing import Any
 import numpy as np
 
 from robopfnn.errors import FileFormatError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.pfnn.modelfile import PFNNModel
-from robopfnn.pfnn.phase import TWO_PI, phase_coefficients, phase_samples
+from robopfnn.pfnn.phase import phase_coefficients, phase_samples
 
 N_SAMPLES = 50
 """Phase samples in a pfnn-bin directory (the demo's constant mode)."""

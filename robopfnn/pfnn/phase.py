@@ -27,10 +27,11 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robopfnn.geometry import TWO_PI
+
 N_CONTROL = 4
 """Number of control points of the phase function."""
 
-TWO_PI = 2.0 * math.pi
 
 
 def phase_segment(phase: ArrayLike) -> tuple[np.ndarray, np.ndarray]:

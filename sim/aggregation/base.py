@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from robopfnn.controller import TWO_PI
+from robopfnn.geometry import TWO_PI
 from sim.task import Policy, Stage
 
 if TYPE_CHECKING:
@@ -144,7 +144,7 @@ def expert_rows(
     X, Y, P = stage.rows(
         res.observations,
         res.targets,
-        cfg.control_period_s,
+        cfg.rollout().control_period_s,
         cfg.features,
         phases=getattr(expert, "phases", None),
     )

@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from robopfnn.controller import TWO_PI
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import TWO_PI
 from sim.aggregation.base import (
     EpisodeOutcome,
     PhasedPolicy,
@@ -142,7 +142,7 @@ def relabel_outcome(
     X, Y, _ = stage.rows(
         res.observations,
         policy.labels,
-        cfg.control_period_s,
+        cfg.rollout().control_period_s,
         cfg.features,
         res.targets,
         policy.phases,
@@ -186,7 +186,7 @@ class Relabel:
         cfg: DatagenConfig,
     ) -> RelabelPolicy:
         assert pfnn is not None
-        return RelabelPolicy(pfnn, expert, self.recover, cfg.tolerance_m, cfg.mix_beta)
+        return RelabelPolicy(pfnn, expert, self.recover, cfg.rollout().tolerance_m, cfg.mix_beta)
 
     def outcome(
         self, seed: int, cfg: DatagenConfig, stage: Stage[Any], res: EpisodeResult, policy: Any

@@ -85,40 +85,9 @@ class Expert:
         self.goal = np.asarray(goal, dtype=float)
         self.qpos_adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
         self.conf = mink.Configuration(model)
-        self.ee_task = mink.FrameTask(
-            robotlib.EE_SITE, "site", position_cost=1.0, orientation_cost=0.0, lm_damping=1e-3
-        )
-        self.posture = mink.PostureTask(model, cost=self.cfg.posture_cost)
-        self.witness_task = mink.PostureTask(model, cost=1.0)
-        self.clearance: ClearanceTask | None = None
-        if self.cfg.clearance_cost > 0:
-            self.clearance = ClearanceTask(
-                model,
-                self.cfg.clearance_distance,
-                self.cfg.clearance_cost,
-                self.cfg.clearance_gain,
-            )
+        self._init_tasks(model)
         classes = GeomClasses(model)
-        robot_geoms = [int(g) for g in classes.robot]
-        pairs: list[tuple[list[int], list[int]]] = []
-        others = [int(g) for g in np.concatenate([classes.obstacle, classes.floor])]
-        if others and robot_geoms:
-            pairs.append((robot_geoms, others))
-        self.limits: list[mink.Limit] = [mink.ConfigurationLimit(model)]
-        names = [
-            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))
-            for j in model.actuator_trnid[:, 0]
-        ]
-        self.limits.append(mink.VelocityLimit(model, {n: self.cfg.joint_speed for n in names if n}))
-        if pairs:
-            self.limits.append(
-                mink.CollisionAvoidanceLimit(
-                    model,
-                    geom_pairs=pairs,
-                    minimum_distance_from_collisions=self.cfg.min_distance,
-                    collision_detection_distance=self.cfg.detection_distance,
-                )
-            )
+        self.limits = self._make_limits(model, classes)
         tops = [model.geom_pos[g][2] + model.geom_rbound[g] for g in classes.obstacle]
         self.obstacle_top = float(max(tops)) if tops else 0.0
         self.q_goal_witness = (
@@ -134,6 +103,56 @@ class Expert:
         self.kp = np.maximum(model.actuator_gainprm[:, 0], 1e-6)
         self._ee_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, robotlib.EE_SITE)
         self._base = int(model.body_rootid[model.site_bodyid[self._ee_id]])
+        self._init_progress()
+        self._fspec = arm_feature_spec(model, self.cfg.detection_distance)
+        self.planner = JointPlanner(model)
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+
+    def _init_tasks(self, model: mujoco.MjModel) -> None:
+        """The IK tasks: the ``ee`` site position, the posture toward home, the posture toward
+        the witness and, where ``clearance_cost > 0``, the soft clearance from obstacles."""
+        self.ee_task = mink.FrameTask(
+            robotlib.EE_SITE, "site", position_cost=1.0, orientation_cost=0.0, lm_damping=1e-3
+        )
+        self.posture = mink.PostureTask(model, cost=self.cfg.posture_cost)
+        self.witness_task = mink.PostureTask(model, cost=1.0)
+        self.clearance: ClearanceTask | None = None
+        if self.cfg.clearance_cost > 0:
+            self.clearance = ClearanceTask(
+                model,
+                self.cfg.clearance_distance,
+                self.cfg.clearance_cost,
+                self.cfg.clearance_gain,
+            )
+
+    def _make_limits(self, model: mujoco.MjModel, classes: GeomClasses) -> list[mink.Limit]:
+        """The IK limits: joint ranges, joint speeds [rad/s] and, where the scene has any,
+        collision avoidance of the robot's geoms against obstacles and floor [m]."""
+        robot_geoms = [int(g) for g in classes.robot]
+        pairs: list[tuple[list[int], list[int]]] = []
+        others = [int(g) for g in np.concatenate([classes.obstacle, classes.floor])]
+        if others and robot_geoms:
+            pairs.append((robot_geoms, others))
+        limits: list[mink.Limit] = [mink.ConfigurationLimit(model)]
+        names = [
+            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))
+            for j in model.actuator_trnid[:, 0]
+        ]
+        limits.append(mink.VelocityLimit(model, {n: self.cfg.joint_speed for n in names if n}))
+        if pairs:
+            limits.append(
+                mink.CollisionAvoidanceLimit(
+                    model,
+                    geom_pairs=pairs,
+                    minimum_distance_from_collisions=self.cfg.min_distance,
+                    collision_detection_distance=self.cfg.detection_distance,
+                )
+            )
+        return limits
+
+    def _init_progress(self) -> None:
+        """The state of a fresh motion: carrot at rest [m/s], direct mode, no waypoints, no
+        fallbacks, and zeroed counters and traces."""
         self.speed = 0.0
         self.mode = "direct"
         self.waypoints: list[np.ndarray] = []
@@ -146,9 +165,6 @@ class Expert:
         self.stuck_steps: list[int] = []
         self.path: list[np.ndarray] = []
         self._witness_tried = False
-        self._fspec = arm_feature_spec(model, self.cfg.detection_distance)
-        self.planner = JointPlanner(model)
-        self.rng = rng if rng is not None else np.random.default_rng(0)
 
     def reset(
         self, q_meas: np.ndarray, q_target: np.ndarray | None = None, speed: float = 0.0

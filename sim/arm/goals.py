@@ -14,10 +14,8 @@ import numpy as np
 from robopfnn.errors import ConfigError
 from sim.arm.scenes import SceneConfig, random_scene, scene_from_seed
 from sim.scene import Scene, compile_scene
+from sim.task import DEFAULT_SCENE_SEED
 
-DEFAULT_SCENE_SEED = 2_000_004
-"""Seed of the built-in default scene (outside the training and evaluation seed ranges;
-chosen among the first seeds >= 2,000,000 as one the shipped model solves, for the demo)."""
 DEFAULT_OBSTACLES = 4
 
 

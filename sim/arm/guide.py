@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from robopfnn.controller import ArmFeatureConfig
@@ -109,7 +109,20 @@ class GuideField:
         goal: np.ndarray | None = None,
         config: GuideConfig | None = None,
     ) -> None:
-        self.cfg = c = config or GuideConfig()
+        self.cfg = config or GuideConfig()
+        data, shoulder = self._place(model, goal)
+        pts = self._grid_points()
+        clear, closed, intrusion, node_cost = self._node_costs(model, data, pts, shoulder)
+        graph = self._graph(closed, node_cost)
+        dist, pred = dijkstra(graph, directed=False, indices=len(pts), return_predecessors=True)
+        self._store_field(dist, pred, closed, clear, intrusion)
+
+    def _place(
+        self, model: mujoco.MjModel, goal: np.ndarray | None
+    ) -> tuple[mujoco.MjData, np.ndarray]:
+        """Set the base frame (``base_pos`` [m], ``base_rot`` (3, 3)) of the arm at home and
+        the ``goal`` in it [m] (default: the goal site); returns the home ``MjData`` and the
+        shoulder in the base frame ``(3,)`` [m] (the second actuated joint's anchor)."""
         data = mujoco.MjData(model)
         home = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, robotlib.HOME_KEY)
         if home >= 0:
@@ -130,14 +143,27 @@ class GuideField:
         # the shoulder: the second actuated joint's anchor (the first lift axis of a serial arm)
         jnts = model.actuator_trnid[:, 0]
         anchor = data.xanchor[jnts[min(1, len(jnts) - 1)]]
-        shoulder = self._to_base(anchor[None])[0]
+        return data, self._to_base(anchor[None])[0]
 
+    def _grid_points(self) -> np.ndarray:
+        """Set the grid's ``origin`` [m] and ``shape`` (cells per axis); returns its nodes in
+        the base frame ``(N, 3)`` [m], in C order of ``shape``."""
+        c = self.cfg
         n_xy = round(2 * c.half_width_m / c.cell_m) + 1
         n_z = round(c.height_m / c.cell_m) + 1
         self.origin = np.array([-c.half_width_m, -c.half_width_m, 0.0])
         self.shape = (n_xy, n_xy, n_z)
         ii, jj, kk = np.meshgrid(np.arange(n_xy), np.arange(n_xy), np.arange(n_z), indexing="ij")
-        pts = self.origin + c.cell_m * np.stack([ii, jj, kk], -1).reshape(-1, 3)  # (N, 3) base
+        return np.asarray(self.origin + c.cell_m * np.stack([ii, jj, kk], -1).reshape(-1, 3))
+
+    def _node_costs(
+        self, model: mujoco.MjModel, data: mujoco.MjData, pts: np.ndarray, shoulder: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per node of ``pts`` ``(N, 3)`` [m, base frame]: the clearance to obstacles and floor
+        [m], whether it is closed (too near an obstacle, under the floor, out of reach of the
+        ``shoulder`` ``(3,)`` [m] or at the base), the margin intrusion (0 outside every
+        margin, 1 at the closed distance) and the travel cost [-], each ``(N,)``."""
+        c = self.cfg
         world = self.base_pos + pts @ self.base_rot.T
         classes = GeomClasses(model)
         sdf = np.full(len(pts), np.inf)
@@ -152,8 +178,14 @@ class GuideField:
         closed |= (np.hypot(pts[:, 0], pts[:, 1]) < c.base_radius_m) & (pts[:, 2] < c.base_height_m)
         intrusion = np.clip((c.margin_m - clear) / max(c.margin_m - c.closed_m, 1e-9), 0.0, 1.0)
         node_cost = 1.0 + c.penalty * intrusion**2  # (N,)
+        return clear, closed, intrusion, node_cost
 
-        idx = np.arange(len(pts)).reshape(self.shape)
+    def _graph(self, closed: np.ndarray, node_cost: np.ndarray) -> csr_matrix:
+        """Sparse ``(N + 1, N + 1)`` graph of the open nodes (``closed``: ``(N,)`` bool), each
+        edge weighted by its length [m] times the mean ``node_cost`` ``(N,)`` of its ends, plus
+        a virtual source (index N) at the exact goal, joined to the open corners of its cell."""
+        c = self.cfg
+        idx = np.arange(len(closed)).reshape(self.shape)
         rows: list[np.ndarray] = []
         cols: list[np.ndarray] = []
         wts: list[np.ndarray] = []
@@ -166,18 +198,30 @@ class GuideField:
             rows.append(a)
             cols.append(b)
             wts.append(length * 0.5 * (node_cost[a] + node_cost[b]))
-        # a virtual source at the exact goal, joined to the open corners of its cell
-        src = len(pts)
+        src = len(closed)
         corners = self._cell_corners(self.goal)
         for n, d in [(n, d) for n, d in corners if not closed[n]]:
             rows.append(np.array([src]))
             cols.append(np.array([n]))
             wts.append(np.array([max(d, 1e-6) * node_cost[n]]))
-        graph = coo_matrix(
+        return coo_matrix(
             (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
             shape=(src + 1, src + 1),
         ).tocsr()
-        dist, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+
+    def _store_field(
+        self,
+        dist: np.ndarray,
+        pred: np.ndarray,
+        closed: np.ndarray,
+        clear: np.ndarray,
+        intrusion: np.ndarray,
+    ) -> None:
+        """Keep the field from the shortest paths out of the virtual source (``dist`` [m],
+        ``pred``: ``(N + 1,)``, source last): closed and cut-off cells are raised above every
+        open one by their depth inside the margin (``clear``: ``(N,)`` [m])."""
+        c = self.cfg
+        src = len(closed)
         dist, pred = dist[:src], pred[:src]
         pred[pred == src] = -1  # the goal's corners lead straight to the goal
         finite = np.isfinite(dist) & ~closed

@@ -31,13 +31,15 @@ from robopfnn.controller import (
 from robopfnn.layout import Layout
 from sim.arm import features as feats
 from sim.arm.expert import Expert, ExpertConfig, stuck_window
+from sim.arm.goals import parse_goal, scene_for_goal
 from sim.arm.guide import GuideField
 from sim.arm.scenes import SceneConfig, scene_from_seed
 from sim.config import EpisodeSettings, Mode
+from sim.deploy import PFNNTargetSource
 from sim.env import GeomClasses, count_contacts
 from sim.robot import EE_SITE, load_model
 from sim.scene import Scene, compile_scene
-from sim.task import Stage, Task, Verdict, register
+from sim.task import Stage, Task, Verdict
 
 DISTMAX_M = 0.25
 """Range of the obstacle-distance features [m] (what the shipped models were trained with)."""
@@ -277,6 +279,23 @@ class ArmReachTask(Task[ArmObservation]):
         self.check_style(style, styled)
         return ArmStage(self, scene, model if model is not None else compile_scene(scene))
 
+    def flag_settings(self) -> dict[str, tuple[type, dict[str, Any]]]:
+        return {"features": (ArmFeatureConfig, {"guide": "field"}), "expert": (ExpertConfig, {})}
+
+    def default_scene(self) -> Scene:
+        return scene_for_goal(self.robot, None)
+
+    def scene_for_goal(
+        self, goal_text: str | None, obstacles: int | None, seed: int | None
+    ) -> Scene:
+        goal = None if goal_text is None else parse_goal(goal_text)
+        return scene_for_goal(self.robot, goal, obstacles=obstacles, seed=seed)
+
+    def deploy_source(
+        self, stage: Stage[ArmObservation], model_path: Path | None, *, dry_run: bool = False
+    ) -> PFNNTargetSource:
+        return PFNNTargetSource(stage, stage.pfnn(model_path))
+
     def layouts(self, features: Any) -> tuple[Layout, Layout]:
         n_joints, n_links = _arm_sizes(self.robot)
         return arm_input_layout(n_joints, n_links, features), arm_output_layout(n_joints)
@@ -291,5 +310,3 @@ class ArmReachTask(Task[ArmObservation]):
         # demonstrations converge onto the goal: 6 mm, where a rollout stops at 2 cm
         return {**super().datagen_defaults(), "stop_tolerance_m": 0.006}
 
-
-register("arm", ArmReachTask)

@@ -44,10 +44,11 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
-from sim.legged.biped_ik import BipedKinematics, biped_leg_ik, rot_z
+from robopfnn.geometry import quat_to_rpy, rot_z, wrap_angle
+from sim.legged.biped_ik import BipedKinematics, biped_leg_ik
 from sim.legged.gait import ClockedExpert, GaitSpec
 from sim.legged.leg_ik import UnreachableError
-from sim.legged.quadruped_expert import LeggedState, quat_to_rpy
+from sim.legged.quadruped_expert import LeggedState
 from sim.robot import HOME_KEY
 
 GRAVITY = 9.81
@@ -62,10 +63,6 @@ def biped_walk(period_s: float = 0.6, dsp_ratio: float = 0.2) -> GaitSpec:
     if not 0.0 < dsp_ratio < 1.0:
         raise ConfigError(f"biped walk: dsp_ratio must be in (0, 1), got {dsp_ratio}")
     return GaitSpec("biped_walk", period_s, 0.5 + 0.5 * dsp_ratio, (0.0, 0.5))
-
-
-def _wrap(t: float) -> float:
-    return (t + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _ease(s: float) -> float:
@@ -268,14 +265,14 @@ class BipedExpert(ClockedExpert):
         # Measured velocity in the heading frame, slow (speed feedback) and fast (capture point).
         if self._heading is None:
             self._heading = yaw
-        self._heading = _wrap(self._heading + wz_cmd * dt)
+        self._heading = wrap_angle(self._heading + wz_cmd * dt)
         v = rot_z(-yaw) @ np.asarray(state.lin_vel, dtype=float)
         self._v_slow += dt / (c.vel_tau_s + dt) * (v[:2] - self._v_slow)
         self._v_fast += dt / (c.cp_tau_s + dt) * (v[:2] - self._v_fast)
         self._v_int = float(np.clip(self._v_int + c.vel_ki * (vx_cmd - self._v_slow[0]) * dt,
                                     -c.vel_i_max, c.vel_i_max))
         vx_eff = float(np.clip(vx_cmd + self._v_int, -c.max_driven_vx, c.max_driven_vx))
-        herr = _wrap(self._heading - yaw)
+        herr = wrap_angle(self._heading - yaw)
         self._yaw_int = float(np.clip(self._yaw_int + c.heading_ki * herr * dt,
                                       -c.yaw_i_max, c.yaw_i_max))
         wmax = c.max_driven_yaw_rate

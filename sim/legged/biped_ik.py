@@ -30,6 +30,15 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import (
+    in_range,
+    rot_x,
+    rot_y,
+    rot_z,
+    sagittal_angle,
+    two_link_knee,
+    wrap_angle,
+)
 from sim.legged.leg_ik import UnreachableError
 
 SIDES: tuple[str, ...] = ("left", "right")
@@ -46,37 +55,6 @@ _LINKS = (
     "hip_yaw_link", "hip_roll_link", "hip_pitch_link", "knee_link", "ankle_pitch_link",
     "ankle_roll_link",
 )
-
-
-def rot_x(t: float) -> np.ndarray:
-    """Rotation about x by ``t`` [rad], ``(3, 3)``."""
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(t: float) -> np.ndarray:
-    """Rotation about y by ``t`` [rad], ``(3, 3)``."""
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(t: float) -> np.ndarray:
-    """Rotation about z by ``t`` [rad], ``(3, 3)``."""
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _arg(v: np.ndarray) -> float:
-    """Angle of the sagittal vector ``(x, ., z)`` in the x-z plane; Ry(t) subtracts t from it."""
-    return math.atan2(float(v[2]), float(v[0]))
-
-
-def _wrap(t: float) -> float:
-    return (t + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _inside(rng: np.ndarray, x: float) -> bool:
-    return bool(rng[0] - 1e-9 <= x <= rng[1] + 1e-9)
 
 
 @dataclass(frozen=True)
@@ -137,37 +115,30 @@ def biped_leg_ik(leg: BipedLegGeometry, foot: np.ndarray, rot: np.ndarray) -> np
     # Rx(q5) r must lie in the x-z plane: two roots pi apart, of which at most one fits a
     # range narrower than pi (the one with the hip above the ankle when both are outside).
     q5 = math.atan2(float(r[1]), float(r[2]))
-    if not _inside(leg.ranges[5], q5):
-        q5 = min(q5, _wrap(q5 + math.pi), key=lambda x: not _inside(leg.ranges[5], x))
+    if not in_range(leg.ranges[5], q5):
+        q5 = min(q5, wrap_angle(q5 + math.pi), key=lambda x: not in_range(leg.ranges[5], x))
     u = rot_x(q5) @ r  # = -(Ry(-q3-q4) t + Ry(-q4) s)
     t, s = leg.knee_offset, leg.ankle_offset
     la, lb = leg.thigh_length, leg.shin_length
     d2 = float(u[0] ** 2 + u[2] ** 2)
-    c = (d2 - la * la - lb * lb) / (2.0 * la * lb)
-    if not -1.0 - 1e-9 <= c <= 1.0 + 1e-9:
+    q3 = two_link_knee(t, s, (la, lb), d2, leg.ranges[3])
+    if q3 is None:
         raise UnreachableError(
             f"{leg.name}: ankle is {math.sqrt(d2):.4f} m from the hip, outside "
             f"[{abs(la - lb):.4f}, {la + lb:.4f}] m"
         )
-    # |t + Ry(q3) s|^2 = la^2 + lb^2 + 2 la lb cos(q3 + arg t - arg s)
-    base = _arg(s) - _arg(t)
-    acc = math.acos(max(-1.0, min(1.0, c)))
-    lo, hi = leg.ranges[3]
-    mid = 0.5 * (lo + hi)
-    q3 = min((_wrap(base + acc), _wrap(base - acc)),
-             key=lambda x: (not _inside(leg.ranges[3], x), abs(_wrap(x - mid))))
     # -u = Ry(-q4) w with w = Ry(-q3) t + s, and Ry(-q4) adds q4 to the angle.
     w = rot_y(-q3) @ t + s
-    q4 = _wrap(_arg(-u) - _arg(w))
+    q4 = wrap_angle(sagittal_angle(-u) - sagittal_angle(w))
     hip_rot = rot @ rot_x(-q5) @ rot_y(-q3 - q4)  # = Rz(q0) Rx(q1) Ry(q2)
     q1 = math.asin(max(-1.0, min(1.0, float(hip_rot[2, 1]))))
     q2 = math.atan2(-float(hip_rot[2, 0]), float(hip_rot[2, 2]))
     q0 = math.atan2(-float(hip_rot[0, 1]), float(hip_rot[1, 1]))
     # The same rotation is also Rz(q0 + pi) Rx(pi - q1) Ry(q2 + pi): keep the one in range.
     hip = np.array([q0, q1, q2])
-    other = np.array([_wrap(q0 + math.pi), _wrap(math.pi - q1), _wrap(q2 + math.pi)])
-    if not all(_inside(leg.ranges[k], hip[k]) for k in range(3)) and all(
-        _inside(leg.ranges[k], other[k]) for k in range(3)
+    other = np.array([wrap_angle(q0 + math.pi), wrap_angle(math.pi - q1), wrap_angle(q2 + math.pi)])
+    if not all(in_range(leg.ranges[k], hip[k]) for k in range(3)) and all(
+        in_range(leg.ranges[k], other[k]) for k in range(3)
     ):
         hip = other
     return np.array([*hip, q3, q4, q5])

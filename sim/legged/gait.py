@@ -17,15 +17,13 @@ counts from the left foot's touchdown); ``trot`` and ``walk`` are four-legged.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
-
-TWO_PI = 2.0 * math.pi
+from robopfnn.geometry import TWO_PI
 
 
 @dataclass(frozen=True)

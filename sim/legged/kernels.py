@@ -83,21 +83,42 @@ def route_query(
         :data:`UNREACHABLE`; rows of ``head`` used; the corner's index into ``ends``
         (``-1`` unless via a corner); the route length [m] (``inf`` when unreachable).
     """
-    n_poly, n_half = offset.shape
+    n_head, qx, qy = _leave_polygons(p, normal, offset, poly_len, eps, head)
+    lead = _polyline_length(head, n_head)
+    # q . n of every half-plane, once: each segment from q clips against the same values
+    qn = _normal_dots(qx, qy, normal)
+    goal = len(corner_dist)
+    dx, dy = ends[goal, 0] - qx, ends[goal, 1] - qy
+    goal_dist = math.sqrt(dx * dx + dy * dy)
+    if _clear(qn, ends[goal, 0], ends[goal, 1], normal, offset):
+        return STRAIGHT, n_head, -1, lead + goal_dist
+    best, best_cost = _best_corner(qx, qy, qn, ends, tan_mat, tan_off, corner_dist, normal, offset)
+    if best < 0:
+        return UNREACHABLE, n_head, -1, math.inf
+    return VIA_CORNER, n_head, best, lead + best_cost
+
+
+@_compiled
+def _leave_polygons(
+    p: np.ndarray,
+    normal: np.ndarray,
+    offset: np.ndarray,
+    poly_len: np.ndarray,
+    eps: float,
+    head: np.ndarray,
+) -> tuple[int, float, float]:
+    """Push ``p`` ``(2,)`` [m] out of the (shrunk) polygons it lies in, each time across the
+    nearest edge, at most three times (as :meth:`FloorRoute._push_out`); writes ``p`` and the
+    points it was pushed out to into ``head`` ``(4, 2)`` [m].
+
+    Returns:
+        ``(n_head, qx, qy)``: rows of ``head`` used and the last of them [m].
+    """
     qx, qy = p[0], p[1]
     head[0, 0], head[0, 1] = qx, qy
     n_head = 1
     for _ in range(3):
-        inside = -1
-        for k in range(n_poly):
-            all_in = True
-            for h in range(n_half):
-                if qx * normal[k, h, 0] + qy * normal[k, h, 1] - offset[k, h] >= 0:
-                    all_in = False
-                    break
-            if all_in:
-                inside = k
-                break
+        inside = _polygon_at(qx, qy, normal, offset)
         if inside < 0:
             break
         best_e, best_d = 0, math.inf
@@ -111,21 +132,66 @@ def route_query(
         qy = qy + normal[inside, best_e, 1] * step
         head[n_head, 0], head[n_head, 1] = qx, qy
         n_head += 1
-    lead = 0.0
-    for i in range(1, n_head):
-        dx, dy = head[i, 0] - head[i - 1, 0], head[i, 1] - head[i - 1, 1]
-        lead += math.sqrt(dx * dx + dy * dy)
-    # q . n of every half-plane, once: each segment from q clips against the same values
+    return n_head, qx, qy
+
+
+@_compiled
+def _polygon_at(qx: float, qy: float, normal: np.ndarray, offset: np.ndarray) -> int:
+    """Index of the first polygon whose every half-plane holds ``(qx, qy)`` [m] strictly
+    inside (``q . n - offset < 0``), or -1 when it lies in none."""
+    n_poly, n_half = offset.shape
+    for k in range(n_poly):
+        all_in = True
+        for h in range(n_half):
+            if qx * normal[k, h, 0] + qy * normal[k, h, 1] - offset[k, h] >= 0:
+                all_in = False
+                break
+        if all_in:
+            return k
+    return -1
+
+
+@_compiled
+def _polyline_length(pts: np.ndarray, n: int) -> float:
+    """Length [m] of the polyline through the first ``n`` rows of ``pts`` ``(>= n, 2)`` [m]."""
+    length = 0.0
+    for i in range(1, n):
+        dx, dy = pts[i, 0] - pts[i - 1, 0], pts[i, 1] - pts[i - 1, 1]
+        length += math.sqrt(dx * dx + dy * dy)
+    return length
+
+
+@_compiled
+def _normal_dots(qx: float, qy: float, normal: np.ndarray) -> np.ndarray:
+    """``q . normal`` of every half-plane ``(P, H)`` [m] for ``q = (qx, qy)`` [m]."""
+    n_poly, n_half = normal.shape[0], normal.shape[1]
     qn = np.empty((n_poly, n_half))
     for k in range(n_poly):
         for h in range(n_half):
             qn[k, h] = qx * normal[k, h, 0] + qy * normal[k, h, 1]
+    return qn
+
+
+@_compiled
+def _best_corner(
+    qx: float,
+    qy: float,
+    qn: np.ndarray,
+    ends: np.ndarray,
+    tan_mat: np.ndarray,
+    tan_off: np.ndarray,
+    corner_dist: np.ndarray,
+    normal: np.ndarray,
+    offset: np.ndarray,
+) -> tuple[int, float]:
+    """The reachable corner to turn at from ``q = (qx, qy)`` [m]: among the corners ``q``
+    sees clear (``qn``: ``q . normal`` ``(P, H)``) and is tangent to (``q @ tan_mat - tan_off``
+    ``(2R,)`` of one sign), the one with the least ``|corner - q| + corner_dist``.
+
+    Returns:
+        ``(corner, cost)``: its index into ``ends`` (-1 if none) and that cost [m] (``inf``).
+    """
     n_corner = len(corner_dist)
-    goal = n_corner
-    dx, dy = ends[goal, 0] - qx, ends[goal, 1] - qy
-    goal_dist = math.sqrt(dx * dx + dy * dy)
-    if _clear(qn, ends[goal, 0], ends[goal, 1], normal, offset):
-        return STRAIGHT, n_head, -1, lead + goal_dist
     best, best_cost = -1, math.inf
     for i in range(n_corner):
         dx, dy = ends[i, 0] - qx, ends[i, 1] - qy
@@ -137,9 +203,7 @@ def route_query(
         cost = dist + corner_dist[i]
         if cost < best_cost and _clear(qn, ends[i, 0], ends[i, 1], normal, offset):
             best, best_cost = i, cost
-    if best < 0:
-        return UNREACHABLE, n_head, -1, math.inf
-    return VIA_CORNER, n_head, best, lead + best_cost
+    return best, best_cost
 
 
 @_compiled
@@ -221,7 +285,7 @@ def future_samples(
             wx, wy = pts[j, 0] + frac * dx, pts[j, 1] + frac * dy
             heading = math.atan2(dy, dx)
         if not math.isnan(max_yaw_rate):
-            turn = (heading - yaw + math.pi) % (2 * math.pi) - math.pi
+            turn = (heading - yaw + math.pi) % (2 * math.pi) - math.pi  # geometry.wrap_angle
             lim = max_yaw_rate * t
             heading = yaw + min(max(turn, -lim), lim)
         rx, ry = wx - x, wy - y

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import rot_x, rot_y, sagittal_angle, two_link_knee, wrap_angle
 
 LEGS: tuple[str, ...] = ("fl", "fr", "hl", "hr")
 """Leg names of the quadruped, in actuator order."""
@@ -68,30 +69,11 @@ class LegGeometry:
         return float(np.hypot(self.foot_offset[0], self.foot_offset[2]))
 
 
-def _rx(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _ry(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _arg(v: np.ndarray) -> float:
-    """Angle of the sagittal vector ``(x, ., z)`` in the x-z plane; Ry(t) subtracts t from it."""
-    return math.atan2(float(v[2]), float(v[0]))
-
-
-def _wrap(t: float) -> float:
-    return (t + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def leg_fk(leg: LegGeometry, q: np.ndarray) -> np.ndarray:
     """Foot site position in the trunk frame, ``(3,)`` [m], for joint angles ``q`` ``(3,)``."""
     q0, q1, q2 = (float(x) for x in q)
-    knee = leg.knee_offset + _ry(q2) @ leg.foot_offset
-    return leg.hip + _rx(q0) @ (leg.thigh_offset + _ry(q1) @ knee)
+    knee = leg.knee_offset + rot_y(q2) @ leg.foot_offset
+    return leg.hip + rot_x(q0) @ (leg.thigh_offset + rot_y(q1) @ knee)
 
 
 def leg_ik(leg: LegGeometry, foot: np.ndarray) -> np.ndarray:
@@ -114,28 +96,21 @@ def leg_ik(leg: LegGeometry, foot: np.ndarray) -> np.ndarray:
     phi = math.atan2(p[2], p[1])
     delta = math.acos(max(-1.0, min(1.0, oy / r)))
     lo0, hi0 = leg.abduction_range
-    q0 = min((_wrap(phi + delta), _wrap(phi - delta)),
+    q0 = min((wrap_angle(phi + delta), wrap_angle(phi - delta)),
              key=lambda x: not lo0 - 1e-9 <= x <= hi0 + 1e-9)
-    local = _rx(-q0) @ p
+    local = rot_x(-q0) @ p
     t = local - leg.thigh_offset  # planar target for the thigh/calf chain, (x, ., z)
     a, b = leg.knee_offset, leg.foot_offset
     la, lb = leg.thigh_length, leg.calf_length
     d2 = float(t[0] ** 2 + t[2] ** 2)
-    c = (d2 - la * la - lb * lb) / (2.0 * la * lb)
-    if not -1.0 - 1e-9 <= c <= 1.0 + 1e-9:
+    q2 = two_link_knee(a, b, (la, lb), d2, leg.knee_range)
+    if q2 is None:
         raise UnreachableError(
             f"{leg.name}: foot {foot} is {math.sqrt(d2):.4f} m from the hip joint, outside "
             f"[{abs(la - lb):.4f}, {la + lb:.4f}] m"
         )
-    # |a + Ry(q2) b|^2 = la^2 + lb^2 + 2 la lb cos(q2 + arg a - arg b)
-    base = _arg(b) - _arg(a)
-    acc = math.acos(max(-1.0, min(1.0, c)))
-    lo, hi = leg.knee_range
-    mid = 0.5 * (lo + hi)
-    cands = [_wrap(base + acc), _wrap(base - acc)]
-    q2 = min(cands, key=lambda x: (not lo - 1e-9 <= x <= hi + 1e-9, abs(_wrap(x - mid))))
-    v = a + _ry(q2) @ b
-    q1 = _wrap(_arg(v) - _arg(t))
+    v = a + rot_y(q2) @ b
+    q1 = wrap_angle(sagittal_angle(v) - sagittal_angle(t))
     return np.array([q0, q1, q2])
 
 

@@ -23,8 +23,8 @@ import re
 import mujoco
 import numpy as np
 
-from robopfnn.controller import TWO_PI
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import TWO_PI, wrap_angles
 from robopfnn.layout import Layout
 from sim.legged.features import LeggedFeatureConfig
 from sim.legged.gait import GaitSpec
@@ -85,7 +85,7 @@ def phase_shift(spec: GaitSpec, foot_perm: np.ndarray) -> float:
 def fan_mirror(cfg: LeggedFeatureConfig) -> np.ndarray:
     """Index of the ray at ``-a`` for each fan ray at ``a``, ``(R,)``."""
     ang = cfg.fan_angles()
-    d = np.abs(((-ang[:, None] - ang[None, :]) + np.pi) % TWO_PI - np.pi)
+    d = np.abs(wrap_angles(-ang[:, None] - ang[None, :]))
     j = np.argmin(d, axis=1)
     if np.max(d[np.arange(len(ang)), j]) > 1e-6:
         raise ConfigError("the obstacle fan is not symmetric about the facing direction")

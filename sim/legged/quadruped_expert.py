@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import quat_to_rpy, rot_x, rot_y, rot_z, wrap_angle
 from sim.legged.gait import ClockedExpert, GaitSpec, trot, walk
 from sim.legged.leg_ik import QuadrupedKinematics, UnreachableError, leg_ik
 from sim.robot import HOME_KEY
@@ -98,32 +99,6 @@ def measure(model: mujoco.MjModel, data: mujoco.MjData, base_body: str = "trunk"
         ConfigError: the base body has no free joint.
     """
     return StateReader(model, base_body)(data)
-
-
-def quat_to_rpy(quat: np.ndarray) -> tuple[float, float, float]:
-    """Roll, pitch, yaw [rad] (z-y-x Euler angles) of a (w, x, y, z) quaternion."""
-    w, x, y, z = (float(v) for v in quat)
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def _rot_z(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rot_rp(roll: float, pitch: float) -> np.ndarray:
-    """Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    return ry @ rx
-
-
-def _wrap(t: float) -> float:
-    return (t + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _bump(s: float) -> float:
@@ -306,17 +281,17 @@ class QuadrupedExpert(ClockedExpert):
         # Feedback on measured velocity (heading frame) and heading.
         if self._heading is None:
             self._heading = yaw
-        self._heading = _wrap(self._heading + wz_cmd * dt)
-        v_h = _rot_z(-yaw) @ np.asarray(state.lin_vel, dtype=float)
+        self._heading = wrap_angle(self._heading + wz_cmd * dt)
+        v_h = rot_z(-yaw) @ np.asarray(state.lin_vel, dtype=float)
         self._filter_velocity(v_h[:2])
         err = np.array([vx_cmd, 0.0]) - self._v_meas
         self._v_int = np.clip(self._v_int + c.vel_ki * err * dt, -c.vel_i_max, c.vel_i_max)
         v_eff = np.array([vx_cmd, 0.0]) + c.vel_kp * err + self._v_int
-        wz_meas = float((_rot_rp(roll, pitch) @ np.asarray(state.gyro, dtype=float))[2])
+        wz_meas = float((rot_y(pitch) @ rot_x(roll) @ np.asarray(state.gyro, dtype=float))[2])
         self._yaw_int = float(
             np.clip(self._yaw_int + c.yaw_ki * (wz_cmd - wz_meas) * dt, -c.yaw_i_max, c.yaw_i_max)
         )
-        wz_eff = wz_cmd + c.heading_kp * _wrap(self._heading - yaw) + self._yaw_int
+        wz_eff = wz_cmd + c.heading_kp * wrap_angle(self._heading - yaw) + self._yaw_int
         self._eff = np.array([v_eff[0], v_eff[1], wz_eff])
 
         self.clock.advance(dt)
@@ -325,7 +300,7 @@ class QuadrupedExpert(ClockedExpert):
         feet = self.feet - self._sway()
         # Rotate the feet against the measured tilt so the trunk is pushed back to level.
         tilt = np.clip(np.array([roll, pitch]), -c.max_tilt, c.max_tilt) * c.tilt_gain
-        feet = (_rot_rp(float(tilt[0]), float(tilt[1])) @ feet.T).T
+        feet = (rot_y(float(tilt[1])) @ rot_x(float(tilt[0])) @ feet.T).T
         return np.clip(self._ik(feet), self.lo, self.hi)
 
     def _filter_velocity(self, v: np.ndarray) -> None:
@@ -355,9 +330,9 @@ class QuadrupedExpert(ClockedExpert):
         contacts = self.clock.contacts()
         swing = self.clock.swing_progress()
         vel = np.array([v[0], v[1], 0.0])
-        turn = _rot_z(-wz * dt)
+        turn = rot_z(-wz * dt)
         lead = c.raibert_alpha * spec.stance_s * vel
-        twist = _rot_z(c.raibert_beta * spec.stance_s * wz)
+        twist = rot_z(c.raibert_beta * spec.stance_s * wz)
         for i in range(4):
             p = self.feet[i]
             z0 = self.neutral[i, 2]

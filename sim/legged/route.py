@@ -29,6 +29,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import wrap_angles
 from sim import robot as robotlib
 from sim.legged import kernels
 from sim.scene import Obstacle, Scene
@@ -505,7 +506,7 @@ class FloorRoute:
         if heading is None:
             heading = np.full(n_samples, yaw)
         if max_yaw_rate is not None:
-            turn = (heading - yaw + np.pi) % (2 * np.pi) - np.pi
+            turn = wrap_angles(heading - yaw)
             heading = yaw + np.clip(turn, -max_yaw_rate * t, max_yaw_rate * t)
         c, sn = math.cos(yaw), math.sin(yaw)
         rel = world - np.array([x, y])

@@ -18,6 +18,7 @@ quadruped: trunk or a thigh; the biped: anything but the feet).
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -28,11 +29,12 @@ from typing import Any, ClassVar, Protocol
 import mujoco
 import numpy as np
 
-from robopfnn.controller import TWO_PI
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.legged_controller import LeggedPFNNController
 from sim.config import EpisodeSettings, Mode
+from sim.deploy import BaseStateSource, PFNNTargetSource
 from sim.env import GeomClasses
 from sim.legged import kernels
 from sim.legged.biped_expert import BipedExpert, BipedExpertConfig
@@ -47,6 +49,7 @@ from sim.legged.features import (
     legged_input_layout,
     legged_output_layout,
 )
+from sim.legged.odometry import StandingBase, imu_odometry
 from sim.legged.quadruped_expert import (
     LeggedState,
     QuadrupedExpert,
@@ -61,9 +64,10 @@ from sim.legged.scenes import (
     legged_scene_from_seed,
     robot_footprint,
 )
+from sim.legged.stand_up import StandUp
 from sim.legged.styles import Style, robot_styles, style_by_name, style_one_hot
 from sim.robot import load_model, robot_info
-from sim.task import Stage, Task, Verdict, register
+from sim.task import Stage, Task, Verdict
 
 FALL_HEIGHT_FRACTION = 0.4
 """... or when the trunk is lower than this fraction of its standing height."""
@@ -75,6 +79,8 @@ SPEED_SHARE = 0.4
 """The time limit allows this share of the walker's top speed along the route (plus
 :data:`TIME_SLACK_S`)."""
 TIME_SLACK_S = 5.0
+
+log = logging.getLogger(__name__)
 
 
 class GaitExpert(Protocol):
@@ -621,6 +627,24 @@ class LeggedWalkTask(Task[LeggedObservation]):
     def styles(self) -> tuple[str, ...]:
         return tuple(st.name for st in robot_styles(self.robot))
 
+    def deploy_source(
+        self, stage: Stage[LeggedObservation], model_path: Path | None, *, dry_run: bool = False
+    ) -> PFNNTargetSource:
+        """The PFNN after a stand-up: the servos are limp until the bus is configured, so the
+        robot first ramps to the scene's start pose (:class:`StandUp`); its base state from
+        the rig's IMU and leg odometry (the IMU is connected once the bus is open), or, in a
+        dry run, held at the scene's start (:class:`StandingBase`)."""
+        dt = self.rollout_config().control_period_s
+        stand = StandUp(np.asarray(stage.scene.q_start, dtype=float), dt)
+        log.info("standing up to the start pose for %.1f s before the PFNN walks", stand.ticks * dt)
+        policy = stage.pfnn(model_path)
+        if dry_run:
+            log.warning("dry run of a legged robot: its base is held at the scene's start pose")
+            base: BaseStateSource = StandingBase(stage.model)
+        else:
+            base = imu_odometry(stage, policy)
+        return PFNNTargetSource(stage, policy, base_state=base, stand_up=stand)
+
     def layouts(self, features: Any) -> tuple[Layout, Layout]:
         cfg: LeggedFeatureConfig = features or self.features
         n_joints, n_feet = _legged_sizes(self.robot)
@@ -659,5 +683,11 @@ class LeggedWalkTask(Task[LeggedObservation]):
         return {**super().datagen_defaults(), "stop_tolerance_m": 0.10}
 
 
-register("quadruped", lambda: LeggedWalkTask("quadruped"))
-register("biped", lambda: LeggedWalkTask("biped"))
+def quadruped_task() -> LeggedWalkTask:
+    """The quadruped walking to a goal (the registry's ``quadruped``)."""
+    return LeggedWalkTask("quadruped")
+
+
+def biped_task() -> LeggedWalkTask:
+    """The biped walking to a goal (the registry's ``biped``)."""
+    return LeggedWalkTask("biped")

@@ -121,23 +121,42 @@ def build_targets(
         contacts: Thresholds for the ground fit.
     """
     idx = {n: i for i, n in enumerate(clip.joint_names)}
+    bones = _bone_lengths(clip)
+    m = heading_matrices(clip, rmap.heading == "per_frame")  # (F, 3, 3)
+    scales = _target_scales(clip, rmap, frames, idx, bones)
+    locked_cols = [k for k, t in enumerate(rmap.targets) if t.contact is not None]
+    root_scale = float(np.mean(scales[locked_cols])) if locked_cols else 1.0
+    root_pos, root_rot = _root_trajectory(clip, rmap, frames, idx, m, root_scale)
+    tpos, trot = _free_targets(clip, rmap, frames, idx, m, scales, root_pos, root_rot)
+    locked = _stance_flags(clip, rmap, locked_cols)
+    stance_h = _ground_locked(clip, rmap, frames, idx, scales, locked, locked_cols, tpos,
+                              contacts)  # fmt: skip
+    for k, t in enumerate(rmap.targets):
+        if t.contact is not None and t.lock == "pose":
+            home_rot = frames.pose(t.frame, t.frame_type).rotation
+            _lock_flat(trot[:, k], locked[:, k], home_rot, clip.fps)
+    return TargetTrajectory(
+        fps=clip.fps, targets=rmap.targets, positions=tpos, rotations=trot,
+        root_position=root_pos, root_rotation=root_rot, locked=locked, scales=scales,
+        root_scale=root_scale, stance_heights_m=stance_h,
+    )  # fmt: skip
+
+
+def _bone_lengths(clip: Clip) -> np.ndarray:
+    """``(J,)`` median length [m] of each joint's bone to its parent over the clip (0 for
+    roots)."""
     pos = clip.positions
-    f = clip.n_frames
     bones = np.median(np.linalg.norm(pos - pos[:, np.maximum(clip.parents, 0)], axis=-1), axis=0)
     bones[clip.parents < 0] = 0.0
-    m = heading_matrices(clip, rmap.heading == "per_frame")  # (F, 3, 3)
-    m0 = m[0]
+    return bones
 
-    def to_robot(v: np.ndarray) -> np.ndarray:  # (F, 3) clip vectors -> robot world
-        return np.einsum("fij,fj->fi", m, v)
 
-    root = rmap.root
-    r_h = clip.rotations[:, idx[root.mocap]]
-    root_home = frames.pose(root.frame, "body")
-    # the rotation of the subject since frame 0, seen in the robot world
-    turn_root = m @ r_h @ (m0 @ r_h[0]).T  # (F, 3, 3)
-    root_rot = turn_root @ root_home.rotation
-
+def _target_scales(
+    clip: Clip, rmap: RetargetMap, frames: RobotFrames, idx: dict[str, int], bones: np.ndarray
+) -> np.ndarray:
+    """``(K,)`` position scale of each target [-]: its own ``scale``, else the robot's chain
+    length over the mocap's from its anchor, or with a ``workspace`` the workspace radius over
+    the longest mocap chain of all targets (one scale for all)."""
     scales = np.empty(len(rmap.targets))
     for k, t in enumerate(rmap.targets):
         anchor, anchor_frame = rmap.anchor_of(t)
@@ -149,17 +168,56 @@ def build_targets(
                                        idx[t.mocap]) for t in rmap.targets)  # fmt: skip
         uniform = rmap.workspace[1] / max(longest, 1e-9)
         scales = np.array([t.scale if t.scale is not None else uniform for t in rmap.targets])
-    locked_cols = [k for k, t in enumerate(rmap.targets) if t.contact is not None]
-    root_scale = float(np.mean(scales[locked_cols])) if locked_cols else 1.0
+    return scales
 
-    h_root = pos[:, idx[root.mocap]]
+
+def _root_trajectory(
+    clip: Clip,
+    rmap: RetargetMap,
+    frames: RobotFrames,
+    idx: dict[str, int],
+    m: np.ndarray,
+    root_scale: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Root frame position ``(F, 3)`` [m] and orientation ``(F, 3, 3)``: the home pose moved
+    by the mocap root's motion scaled by ``root_scale`` and turned by its rotation since frame
+    0, seen through the heading rotations ``m`` ``(F, 3, 3)`` (fixed at home for a fixed base).
+    """
+    root = rmap.root
+    r_h = clip.rotations[:, idx[root.mocap]]
+    root_home = frames.pose(root.frame, "body")
+    m0 = m[0]
+    # the rotation of the subject since frame 0, seen in the robot world
+    turn_root = m @ r_h @ (m0 @ r_h[0]).T  # (F, 3, 3)
+    root_rot = turn_root @ root_home.rotation
+    h_root = clip.positions[:, idx[root.mocap]]
     ref = h_root[0].copy()
     ref[UP_AXIS] = float(np.median(h_root[:, UP_AXIS]))
     root_pos = root_home.translation + root_scale * np.einsum("ij,fj->fi", m0, h_root - ref)
     if not frames.floating:
         root_pos[:] = root_home.translation
         root_rot[:] = root_home.rotation
+    return root_pos, root_rot
 
+
+def _free_targets(
+    clip: Clip,
+    rmap: RetargetMap,
+    frames: RobotFrames,
+    idx: dict[str, int],
+    m: np.ndarray,
+    scales: np.ndarray,
+    root_pos: np.ndarray,
+    root_rot: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Target positions ``(F, K, 3)`` [m] and orientations ``(F, K, 3, 3)`` before any stance
+    lock: each placed from its anchor by its scaled mocap offset, turned by its rotation since
+    frame 0 (``m``: ``(F, 3, 3)`` heading rotations; ``root_pos``/``root_rot``: the root
+    frame's ``(F, 3)``/``(F, 3, 3)`` trajectory)."""
+    pos = clip.positions
+    f = clip.n_frames
+    m0 = m[0]
+    root = rmap.root
     k_n = len(rmap.targets)
     tpos = np.empty((f, k_n, 3))
     trot = np.empty((f, k_n, 3, 3))
@@ -170,33 +228,49 @@ def build_targets(
         else:
             offset = frames.offset_in(root.frame, anchor_frame)  # (3,) in the root frame
             p_anchor = root_pos + np.einsum("fij,j->fi", root_rot, offset)
-        tpos[:, k] = p_anchor + scales[k] * to_robot(pos[:, idx[t.mocap]] - pos[:, idx[anchor]])
+        rel = pos[:, idx[t.mocap]] - pos[:, idx[anchor]]  # (F, 3) clip vectors -> robot world
+        tpos[:, k] = p_anchor + scales[k] * np.einsum("fij,fj->fi", m, rel)
         r_k = clip.rotations[:, idx[t.mocap]]
         trot[:, k] = m @ r_k @ (m0 @ r_k[0]).T @ frames.pose(t.frame, t.frame_type).rotation
+    return tpos, trot
 
-    locked = np.zeros((f, k_n), dtype=bool)
+
+def _stance_flags(clip: Clip, rmap: RetargetMap, locked_cols: list[int]) -> np.ndarray:
+    """``(F, K)`` bool: target ``k`` (one of ``locked_cols``) is in stance, from the clip's
+    contact column its ``contact`` names."""
+    locked = np.zeros((clip.n_frames, len(rmap.targets)), dtype=bool)
     cidx = {n: i for i, n in enumerate(clip.contact_names)}
     for k in locked_cols:
         name = rmap.targets[k].contact
         assert name is not None
         locked[:, k] = clip.contacts[:, cidx[name]]
+    return locked
+
+
+def _ground_locked(
+    clip: Clip,
+    rmap: RetargetMap,
+    frames: RobotFrames,
+    idx: dict[str, int],
+    scales: np.ndarray,
+    locked: np.ndarray,
+    locked_cols: list[int],
+    tpos: np.ndarray,
+    contacts: ContactConfig | None,
+) -> np.ndarray:
+    """Place the locked targets' heights from the ground and hold them in stance, in place in
+    ``tpos`` ``(F, K, 3)`` [m]; returns the ``(K,)`` stance heights [m] of their mocap joints
+    (NaN for targets that never lock)."""
+    pos = clip.positions
     home_z = [frames.pose(t.frame, t.frame_type).translation[2] for t in rmap.targets]
-    stance_h = np.full(k_n, np.nan)
+    stance_h = np.full(len(rmap.targets), np.nan)
     for k in locked_cols:  # heights from the ground: the stance height is home height
         y = pos[:, idx[rmap.targets[k].mocap], UP_AXIS]
         stance_h[k] = _stance_height(pos, idx[rmap.targets[k].mocap], locked[:, k], clip.fps,
                                      contacts)  # fmt: skip
         tpos[:, k, 2] = home_z[k] + scales[k] * (y - stance_h[k])
     _lock_stance(tpos, locked, home_z, clip.fps)
-    for k, t in enumerate(rmap.targets):
-        if t.contact is not None and t.lock == "pose":
-            home_rot = frames.pose(t.frame, t.frame_type).rotation
-            _lock_flat(trot[:, k], locked[:, k], home_rot, clip.fps)
-    return TargetTrajectory(
-        fps=clip.fps, targets=rmap.targets, positions=tpos, rotations=trot,
-        root_position=root_pos, root_rotation=root_rot, locked=locked, scales=scales,
-        root_scale=root_scale, stance_heights_m=stance_h,
-    )  # fmt: skip
+    return stance_h
 
 
 def _stance_height(positions: np.ndarray, joint: int, stance: np.ndarray, fps: float,

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError, FileFormatError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.pfnn.modelfile import PFNNModel
 from robopfnn.pfnn.pfnn_bin import export_pfnn_bin, import_pfnn_bin
-from robopfnn.pfnn.phase import TWO_PI, phase_function
+from robopfnn.pfnn.phase import phase_function
 from robopfnn.pfnn.runtime import PFNNRuntime
 
 

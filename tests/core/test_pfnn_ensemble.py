@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError, ModelMismatchError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.pfnn.ensemble import average_models
 from robopfnn.pfnn.modelfile import load_model, save_model
-from robopfnn.pfnn.phase import TWO_PI
 from robopfnn.pfnn.runtime import PFNNRuntime
 from tests.core.test_pfnn_runtime import random_model, reference
 

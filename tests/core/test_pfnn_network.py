@@ -10,6 +10,7 @@ import pytest
 import torch
 from torch import nn
 
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.pfnn.modelfile import PFNNModel
 from robopfnn.pfnn.network import (
@@ -18,7 +19,7 @@ from robopfnn.pfnn.network import (
     draw_dropout_masks,
     phase_coefficients_torch,
 )
-from robopfnn.pfnn.phase import TWO_PI, phase_coefficients
+from robopfnn.pfnn.phase import phase_coefficients
 from robopfnn.pfnn.runtime import PFNNRuntime
 
 EDGE_PHASES = [0.0, float(np.nextafter(np.float32(TWO_PI), np.float32(0))), TWO_PI - 1e-7, TWO_PI,

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.pfnn.modelfile import PFNNModel
-from robopfnn.pfnn.phase import TWO_PI, phase_function, phase_samples
+from robopfnn.pfnn.phase import phase_function, phase_samples
 from robopfnn.pfnn.runtime import PFNNRuntime
 
 

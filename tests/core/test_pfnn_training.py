@@ -17,11 +17,12 @@ import torch
 from robopfnn.cli import main as cli_main
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.pfnn.modelfile import load_model
 from robopfnn.pfnn.network import PFNN
 from robopfnn.pfnn.normalize import fit_normalization
-from robopfnn.pfnn.phase import TWO_PI, phase_coefficients
+from robopfnn.pfnn.phase import phase_coefficients
 from robopfnn.pfnn.runtime import PFNNRuntime
 from robopfnn.pfnn.training import (
     TrainConfig,

@@ -9,6 +9,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -163,21 +164,24 @@ def test_deploy_stopped_by_signal_leaves_rig_safe(
 
 def test_deploy_goal_feeds_measured_state_back(arm_map: ServoMap, tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    """``--goal`` goes through sim.deploy.make_target_source; a stand-in closed-loop source
-    (a proportional step toward the scene's goal posture, done when the *measured* pose is
-    there) proves the measured servo state reaches it every tick, and the summary's verdict,
-    judged from the measured joints, says the goal was reached."""
-    import sim.deploy
+    """``--goal`` goes through the task's deploy source (``Task.deploy_source``) on the scene
+    of the goal; a stand-in closed-loop source (a proportional step toward the scene's goal
+    posture, done when the *measured* pose is there) proves the measured servo state reaches it
+    every tick, and the summary's verdict, judged from the measured joints, says the goal was
+    reached."""
     from robopfnn.cli import main
     from sim.arm.goals import scene_for_goal
+    from sim.arm.task import ArmReachTask
 
     scene = scene_for_goal("arm", [0.2, 0.1, 0.3], obstacles=2, seed=4)
     q_goal = np.asarray(scene.q_goal)
     calls: dict[str, object] = {}
 
-    def fake_make(robot: str, goal: np.ndarray, model_path: Path | None, *, obstacles: int,
-                  seed: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray | None]:
-        calls.update(robot=robot, goal=goal.tolist(), obstacles=obstacles, seed=seed)
+    def fake_source(
+        task: ArmReachTask, stage: Any, model_path: Path | None, *, dry_run: bool = False
+    ) -> Callable[[np.ndarray, np.ndarray], np.ndarray | None]:
+        calls.update(robot=task.robot, goal=list(stage.scene.goal),
+                     obstacles=len(stage.scene.obstacles), seed=stage.scene.seed)
 
         def source(q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
             if np.abs(q - q_goal).max() < 0.005:
@@ -186,7 +190,7 @@ def test_deploy_goal_feeds_measured_state_back(arm_map: ServoMap, tmp_path: Path
 
         return source
 
-    monkeypatch.setattr(sim.deploy, "make_target_source", fake_make)
+    monkeypatch.setattr(ArmReachTask, "deploy_source", fake_source)
     log_path = tmp_path / "log.csv"
     rc = main(["deploy", "--robot", "arm", "--dry-run", "--goal", "0.2,0.1,0.3", "--obstacles",
                "2", "--seed", "4", "--log", str(log_path), "--max-seconds", "5"])
@@ -210,7 +214,7 @@ def test_deploy_without_sim_seam_points_to_trajectory(monkeypatch: pytest.Monkey
     rc = main(["deploy", "--robot", "arm", "--dry-run", "--goal", "0.2,0.1,0.3", "--log",
                str(tmp_path / "log.csv")])
     assert rc == 2
-    assert "make_target_source) is unavailable" in capsys.readouterr().err
+    assert "(sim.deploy) is unavailable" in capsys.readouterr().err
 
 
 def test_deploy_dry_run_with_fault_exits_nonzero(arm_map: ServoMap, tmp_path: Path) -> None:

@@ -17,6 +17,7 @@ from hardware.mock_rig import MockRig, MockRigConfig, MockServoSpec
 from hardware.mock_rig.opencr import VirtualOpenCR, level_at_rest
 from hardware.port import open_port
 from hardware.servo_map import parse_servo_map
+from robopfnn.geometry import quat_to_rpy
 
 READING = oc.ImuReading(gyro=np.array([0.5, -1.25, 2.0]), acc=np.array([1.0, -2.0, 9.5]),
                         rpy=np.array([0.1, -0.2, 3.0]))
@@ -75,7 +76,7 @@ def test_rpy_and_quaternion_are_inverse() -> None:
         rpy = np.r_[rng.uniform(-3, 3), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)]
         q = oc.rpy_to_quat(rpy)
         assert abs(np.linalg.norm(q) - 1) < 1e-12
-        assert np.allclose(oc.quat_to_rpy(q), rpy, atol=1e-9)
+        assert np.allclose(quat_to_rpy(q), rpy, atol=1e-9)
     # yaw 90 deg about z: (cos 45, 0, 0, sin 45)
     assert np.allclose(oc.rpy_to_quat([0, 0, math.pi / 2]), [math.sqrt(0.5), 0, 0, math.sqrt(0.5)])
 

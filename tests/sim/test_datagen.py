@@ -11,7 +11,7 @@ from robopfnn.errors import ConfigError
 from sim.aggregation.handover import HandoverPolicy
 from sim.aggregation.relabel import RelabelPolicy
 from sim.arm.task import episode_rows
-from sim.datagen import EVAL_SEED_BASE, DatagenConfig, merge
+from sim.datagen import EVAL_SEED_BASE, DatagenConfig, merge, resolve
 
 
 def _ds(n: int, robot: str = "arm", seed0: int = 0) -> Dataset:
@@ -33,9 +33,9 @@ def test_training_seeds_stay_below_evaluation_seeds() -> None:
     with pytest.raises(ConfigError, match="held out for evaluation"):
         DatagenConfig(episodes=10, seed=EVAL_SEED_BASE - 5)
     with pytest.raises(ConfigError, match="no task for robot 'hexapod'"):
-        DatagenConfig(robot="hexapod")
+        resolve(DatagenConfig(robot="hexapod"))
     with pytest.raises(ConfigError, match="supports aggregation relabel, not 'recover'"):
-        DatagenConfig(robot="quadruped", handover_model="m.npz", aggregation="recover")
+        resolve(DatagenConfig(robot="quadruped", handover_model="m.npz", aggregation="recover"))
 
 
 def test_merge_keeps_rows_and_distinct_episodes() -> None:
@@ -163,7 +163,7 @@ def test_episode_rows_carry_the_scenes_goal_posture() -> None:
     from sim.arm.scenes import SceneConfig, scene_from_seed
     from sim.datagen import run_datagen_episode
 
-    assert not DatagenConfig().features.goal_posture
+    assert not resolve(DatagenConfig()).features.goal_posture
     cfg = DatagenConfig(
         episodes=1, seed=5, features=ArmFeatureConfig(guide="field", goal_posture=True)
     )
@@ -203,7 +203,7 @@ def test_the_experts_tuning_reaches_the_episodes() -> None:
 
     # seed 3's scene has obstacles near the route: with and without the soft clearance task
     # the expert moves differently, and the default is the task switched on
-    assert DatagenConfig().expert.clearance_cost > 0
+    assert resolve(DatagenConfig()).expert.clearance_cost > 0
     on = run_datagen_episode(3, DatagenConfig(episodes=1, seed=3))
     off = run_datagen_episode(
         3, DatagenConfig(episodes=1, seed=3, expert=ExpertConfig(clearance_cost=0))
@@ -318,10 +318,11 @@ def test_recover_lets_the_expert_drive_on_from_where_the_pfnn_stalled() -> None:
 def test_a_styled_legged_episode_walks_and_records_its_drawn_style() -> None:
     from sim.datagen import run_datagen_episode
     from sim.legged.styles import robot_styles
-    from sim.task import draw_style, task_for
+    from sim.registry import task_for
+    from sim.task import draw_style
 
     names = ("trot-slow", "walk-slow")
-    cfg = DatagenConfig(robot="quadruped", episodes=1, styles=",".join(names))
+    cfg = resolve(DatagenConfig(robot="quadruped", episodes=1, styles=",".join(names)))
     seed = next(s for s in range(20) if draw_style(names, s) == "walk-slow")
     oc = run_datagen_episode(seed, cfg)
     assert oc.ok, oc.reason

@@ -18,12 +18,14 @@ from hardware.mock_rig.opencr import VirtualOpenCR
 from hardware.port import open_port
 from hardware.servo_map import load_servo_map
 from hardware.stream import StopReason, StreamConfig, Streamer
-from robopfnn.cli.hardware import _goal_verdict
 from robopfnn.errors import ConfigError
-from sim.deploy import PFNNTargetSource, StandUp, imu_odometry
+from robopfnn.geometry import quat_to_rpy
+from sim.deploy import PFNNTargetSource, judge_trajectory
+from sim.legged.odometry import imu_odometry
+from sim.legged.stand_up import StandUp
 from sim.physics_rig import physics_plant
+from sim.registry import task_for
 from sim.rollout import run_episode
-from sim.task import task_for
 
 TASK = task_for("quadruped")
 SEED = 1_000_000
@@ -73,7 +75,7 @@ class _RegisterImu:
     def read(self) -> oc.ImuReading:
         assert self.data is not None
         d = self.data
-        truth = oc.ImuReading(d.qvel[3:6].copy(), np.zeros(3), oc.quat_to_rpy(d.qpos[3:7]))
+        truth = oc.ImuReading(d.qvel[3:6].copy(), np.zeros(3), np.array(quat_to_rpy(d.qpos[3:7])))
         return oc.decode_imu_block(oc.encode_imu_block(truth))
 
 
@@ -146,7 +148,7 @@ def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
     start = base.trace[0].position
     # up from the slump: the task's judge on the deploy's joints and base sees no fall (begun
     # from the slump, the PFNN walked crouched, its knees on the floor: 570 of 1,400 ticks)
-    verdict = _goal_verdict(scene, np.array(source.q_trace),
+    verdict = judge_trajectory(scene, np.array(source.q_trace),
                             np.array([np.r_[b.position, b.quat] for b in base.trace]))
     assert verdict["fall_ticks"] == 0
     assert slumped < 0.75 * stage.standing_z < true[2]
@@ -176,7 +178,7 @@ def test_stand_up_ramps_to_the_start_pose_then_hands_over() -> None:
 def test_the_floor_height_is_the_scenes_plane_and_unknown_on_terrain() -> None:
     from dataclasses import replace
 
-    from sim.deploy import floor_height
+    from sim.legged.odometry import floor_height
     from sim.legged.task import LeggedWalkTask
 
     assert floor_height(TASK.stage(TASK.scene(SEED)).model) == 0.0
@@ -191,6 +193,6 @@ def test_the_goal_verdict_names_what_touched_the_floor_in_a_fall() -> None:
     scene = TASK.scene(SEED)
     q = np.tile(np.asarray(scene.q_start), (3, 1))
     base = np.tile(np.r_[scene.start[0], scene.start[1], 0.02, 1.0, 0.0, 0.0, 0.0], (3, 1))
-    verdict = _goal_verdict(scene, q, base)
+    verdict = judge_trajectory(scene, q, base)
     assert verdict["fall_ticks"] == 3 and verdict["first_fall_tick"] == 0
     assert verdict["fall_floor_geoms"].get("trunk") == 3 and not verdict["success"]

@@ -12,8 +12,8 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import sim.gym_env  # noqa: E402
 from sim.arm.task import ArmReachTask  # noqa: E402
+from sim.registry import task_for  # noqa: E402
 from sim.rollout import RolloutConfig, run_episode  # noqa: E402
-from sim.task import task_for  # noqa: E402
 
 
 def test_arm_reach_passes_gymnasiums_checker() -> None:

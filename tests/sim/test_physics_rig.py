@@ -16,8 +16,8 @@ import pytest
 from hardware.mock_rig import PlantCommand
 from sim.env import Env, EnvConfig
 from sim.physics_rig import PhysicsPlant, bare_scene, physics_plant
+from sim.registry import task_for
 from sim.scene import compile_scene
-from sim.task import task_for
 
 CLI = [sys.executable, "-m", "robopfnn"]
 

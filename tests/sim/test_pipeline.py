@@ -12,7 +12,7 @@ from robopfnn.cli import main
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError
 from sim.arm.goals import default_scene, parse_goal, scene_for_goal
-from sim.datagen import DatagenConfig, EpisodeOutcome, generate
+from sim.datagen import DatagenConfig, EpisodeOutcome, generate, resolve
 
 KEYS = ("reached", "time_s", "final_error_m", "min_clearance_m", "collisions", "seed")
 
@@ -208,8 +208,10 @@ def _aggregated(
     tiny_model: Path, out: Path, aggregation: str
 ) -> tuple[DatagenConfig, Dataset, list[EpisodeOutcome]]:
     """Two episodes of seeds 30.. driven by the tiny model; every one is data."""
-    cfg = DatagenConfig(
-        episodes=2, seed=30, workers=1, handover_model=str(tiny_model), aggregation=aggregation
+    cfg = resolve(
+        DatagenConfig(
+            episodes=2, seed=30, workers=1, handover_model=str(tiny_model), aggregation=aggregation
+        )
     )
     ds, outcomes = generate(cfg, out)
     assert all(o.ok for o in outcomes)

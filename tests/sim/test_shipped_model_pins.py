@@ -13,8 +13,8 @@ from typing import Any
 
 import pytest
 
+from sim.registry import task_for
 from sim.rollout import run_episode
-from sim.task import task_for
 
 SEEDS = {
     "arm": (1_000_000, 1_000_003, 1_000_006),

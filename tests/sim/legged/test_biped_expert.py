@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import quat_to_rpy
 from sim.env import Env, EnvConfig
 from sim.legged.biped_expert import BipedExpert, biped_walk
 from sim.legged.biped_ik import LEG_JOINTS
 from sim.legged.gait import scheduled_contacts
-from sim.legged.quadruped_expert import LeggedState, measure, quat_to_rpy
+from sim.legged.quadruped_expert import LeggedState, measure
 from sim.robot import load_model, reset_home
 
 PERIOD = 0.008

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import rot_z
 from sim.legged.biped_ik import (
     LEG_JOINTS,
     SIDES,
@@ -14,7 +15,6 @@ from sim.legged.biped_ik import (
     biped_leg_fk,
     biped_leg_geometry,
     biped_leg_ik,
-    rot_z,
 )
 from sim.legged.leg_ik import UnreachableError
 from sim.robot import load_model, robot_spec

@@ -9,7 +9,7 @@ import pytest
 
 from robopfnn.errors import ConfigError
 from sim.config import DatagenConfig
-from sim.datagen import run_datagen_episode
+from sim.datagen import resolve, run_datagen_episode
 from sim.legged.dynamics import DynamicsChange, DynamicsRanges
 from sim.legged.task import LeggedWalkTask
 
@@ -85,4 +85,4 @@ def test_datagen_draws_each_episodes_dynamics_from_its_seed() -> None:
 
 def test_a_task_without_dynamics_randomisation_refuses_it() -> None:
     with pytest.raises(ConfigError, match="no dynamics randomisation"):
-        DatagenConfig(robot="arm", randomize_dynamics=True)
+        resolve(DatagenConfig(robot="arm", randomize_dynamics=True))

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import quat_to_rpy
 from sim.env import Env, EnvConfig
 from sim.legged.gait import GaitClock, scheduled_contacts, trot, walk
 from sim.legged.leg_ik import LEGS
@@ -18,7 +19,6 @@ from sim.legged.quadruped_expert import (
     QuadrupedExpert,
     QuadrupedExpertConfig,
     measure,
-    quat_to_rpy,
 )
 from sim.robot import load_model, reset_home
 

@@ -11,7 +11,8 @@ from robopfnn.errors import ConfigError
 from sim.config import DatagenConfig, EvalConfig
 from sim.legged.styles import robot_styles, style_by_name, style_one_hot
 from sim.legged.task import LeggedWalkTask
-from sim.task import draw_style, task_for
+from sim.registry import task_for
+from sim.task import draw_style
 
 TASK = LeggedWalkTask("quadruped")
 NAMES = [s.name for s in robot_styles("quadruped")]
@@ -81,11 +82,12 @@ def test_style_per_episode_is_seeded_and_covers_the_set() -> None:
 
 
 def test_datagen_config_with_styles_gets_the_style_input() -> None:
-    cfg = DatagenConfig(robot="quadruped", styles="all")
-    assert cfg.style_names() == tuple(NAMES)
+    cfg = TASK.resolve(DatagenConfig(robot="quadruped", styles="all"))
+    assert TASK.style_names(cfg) == tuple(NAMES)
     assert cfg.features.n_styles == len(NAMES)
-    assert DatagenConfig(robot="quadruped").features.n_styles == 0
-    assert DatagenConfig(robot="quadruped", styles="walk-slow, trot-slow").style_names() == (
+    assert TASK.resolve(DatagenConfig(robot="quadruped")).features.n_styles == 0
+    two = DatagenConfig(robot="quadruped", styles="walk-slow, trot-slow")
+    assert TASK.style_names(TASK.resolve(two)) == (
         "walk-slow",
         "trot-slow",
     )
@@ -96,19 +98,19 @@ def test_bad_style_names_say_what_is_known() -> None:
                        r"trot-normal, trot-slow, walk-slow"):  # fmt: skip
         style_by_name("quadruped", "gallop")
     with pytest.raises(ConfigError, match="unknown quadruped style 'trot'"):
-        DatagenConfig(robot="quadruped", styles="trot-normal,trot")
+        TASK.resolve(DatagenConfig(robot="quadruped", styles="trot-normal,trot"))
     with pytest.raises(ConfigError, match="names a style twice"):
         TASK.parse_styles("trot-slow,trot-slow")
     with pytest.raises(ConfigError, match="empty style set"):
         TASK.parse_styles(" , ")
     with pytest.raises(ConfigError, match="the biped's walk task has no styles"):
-        EvalConfig(robot="biped", style="trot-normal")
+        task_for("biped").resolve(EvalConfig(robot="biped", style="trot-normal"))
     with pytest.raises(ConfigError, match="the arm's reach task has no styles"):
         task_for("arm").stage(task_for("arm").scene(1), style="trot-normal")
     with pytest.raises(ConfigError, match="unknown quadruped style 'gallop'"):
         TASK.stage(TASK.scene(3), style="gallop")
     with pytest.raises(ConfigError, match="unknown quadruped style 'fast'"):
-        EvalConfig(robot="quadruped", style="fast")
+        TASK.resolve(EvalConfig(robot="quadruped", style="fast"))
     with pytest.raises(ConfigError, match="unknown quadruped style"):
         TASK.stage(TASK.scene(0), style="walk")
 

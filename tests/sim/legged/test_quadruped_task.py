@@ -119,7 +119,8 @@ def test_deploy_dry_run_streams_the_quadruped_pfnn_through_the_bridge(tmp_path: 
 
 def test_the_target_source_needs_a_base_state_for_a_floating_base() -> None:
     from robopfnn.errors import ConfigError
-    from sim.deploy import PFNNTargetSource, StandingBase
+    from sim.deploy import PFNNTargetSource
+    from sim.legged.odometry import StandingBase
 
     stage = TASK.stage(TASK.scene(1_000_003))
     with pytest.raises(ConfigError, match="needs its base state"):
