@@ -33,7 +33,7 @@ from tqdm import tqdm
 from robopfnn.dataset import Dataset
 from robopfnn.errors import ConfigError, RobopfnnError
 from sim.aggregation import strategy
-from sim.aggregation.base import EpisodeOutcome
+from sim.aggregation.base import EpisodeOutcome, StrategySettings
 from sim.config import EVAL_SEED_BASE, DatagenConfig
 from sim.registry import task_for
 from sim.task import draw_style
@@ -62,6 +62,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     task = task_for(cfg.robot)
     cfg = task.resolve(cfg)
     strat = strategy(None if cfg.handover_model is None else cfg.aggregation)
+    settings = StrategySettings.of(cfg)
     try:
         scene = task.scene(seed, start_noise_rad=cfg.start_noise_rad)
         styles = task.style_names(cfg)
@@ -76,7 +77,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         if cfg.randomize_dynamics:  # after the controllers: they see the nominal model
             dynamics = stage.randomize_dynamics(np.random.default_rng([seed, 2]))
         rng = np.random.default_rng([seed, 1])
-        policy = strat.policy(expert, pfnn, rng, cfg)
+        policy = strat.policy(expert, pfnn, rng, settings)
         res = run_episode(
             scene,
             policy,
@@ -89,7 +90,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         )
     except RobopfnnError as exc:
         return EpisodeOutcome(seed, False, f"error: {exc}", {})
-    outcome = strat.outcome(seed, cfg, stage, res, policy)
+    outcome = strat.outcome(seed, settings, stage, res, policy)
     if style is not None:
         outcome.summary["style"] = style
     if dynamics is not None:

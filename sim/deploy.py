@@ -83,7 +83,7 @@ class PFNNTargetSource:
 
     def __init__(
         self,
-        stage: Stage[Any],
+        stage: Stage[Any, Any, Any],
         policy: Policy[Any],
         tolerance_m: float | None = None,
         base_state: BaseStateSource | None = None,

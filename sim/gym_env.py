@@ -64,13 +64,13 @@ class TaskEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
         fall_cost: float = 10.0,
         goal_bonus: float = 10.0,
     ) -> None:
-        self.task: Task[Any] = task_for(robot)
+        self.task: Task[Any, Any, Any] = task_for(robot)
         self.config = config or self.task.rollout_config()
         self.full = full_observation
         self.render_mode = render_mode
         self.weights = (progress_weight, contact_cost, fall_cost, goal_bonus)
         scene = self.task.scene(0)
-        self.stage: Stage[Any] = self.task.stage(scene)
+        self.stage: Stage[Any, Any, Any] = self.task.stage(scene)
         self._env = Env(self.stage.model, EnvConfig(self.config.control_period_s))
         self._env.reset(np.asarray(scene.q_start))
         self.stage.begin(self.config.settings())
@@ -180,11 +180,11 @@ class StagePolicy:
     the environment has been reset onto a new scene."""
 
     def __init__(
-        self, env: gymnasium.Env[Any, Any], make: Callable[[Stage[Any]], Policy[Any]]
+        self, env: gymnasium.Env[Any, Any], make: Callable[[Stage[Any, Any, Any]], Policy[Any]]
     ) -> None:
         self.env = _task_env(env)
         self.make = make
-        self._stage: Stage[Any] | None = None
+        self._stage: Stage[Any, Any, Any] | None = None
         self._policy: Policy[Any] | None = None
 
     def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -209,7 +209,7 @@ def pfnn_policy(
     return StagePolicy(env, lambda stage: stage.pfnn(model_path, mode))
 
 
-def env_id(task: Task[Any]) -> str:
+def env_id(task: Task[Any, Any, Any]) -> str:
     """``robopfnn/<Robot><Task>-v0``."""
     return f"robopfnn/{task.robot.capitalize()}{task.name.capitalize()}-v0"
 

@@ -32,7 +32,7 @@ BUILTIN: dict[str, str] = {
 }
 """The tasks robopfnn ships, by robot name."""
 
-Factory = Callable[[], "Task[Any]"]
+Factory = Callable[[], "Task[Any, Any, Any]"]
 
 _REGISTERED: dict[str, str | Factory] = {}
 
@@ -77,7 +77,7 @@ def resolve(target: str) -> Factory:
     return obj
 
 
-def task_for(name: str) -> Task[Any]:
+def task_for(name: str) -> Task[Any, Any, Any]:
     """The task ``name`` picks, made afresh.
 
     Raises:

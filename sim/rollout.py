@@ -97,8 +97,8 @@ def run_episode(
     policy: Policy[Any],
     config: RolloutConfig | None = None,
     *,
-    stage: Stage[Any] | None = None,
-    task: Task[Any] | None = None,
+    stage: Stage[Any, Any, Any] | None = None,
+    task: Task[Any, Any, Any] | None = None,
     factory: SpecFactory | None = None,
     model: mujoco.MjModel | None = None,
     action_noise: float = 0.0,
@@ -161,7 +161,7 @@ def run_episode(
 def _begin(
     env: Env,
     scene: Scene,
-    stage: Stage[Any],
+    stage: Stage[Any, Any, Any],
     policy: Policy[Any],
     cfg: RolloutConfig,
     on_frame: FrameHook | None,
@@ -184,11 +184,11 @@ def _begin(
 
 def _resolve_stage(
     scene: Scene,
-    stage: Stage[Any] | None,
-    task: Task[Any] | None,
+    stage: Stage[Any, Any, Any] | None,
+    task: Task[Any, Any, Any] | None,
     factory: SpecFactory | None,
     model: mujoco.MjModel | None,
-) -> Stage[Any]:
+) -> Stage[Any, Any, Any]:
     """The task on ``scene``: ``stage`` if given, else ``task`` (default: the task of
     ``scene.robot``) staged on ``model`` (compiled from ``scene`` and ``factory`` if None)."""
     if stage is None:
@@ -214,7 +214,7 @@ def _executed(q_t: np.ndarray, action_noise: float, rng: np.random.Generator | N
 
 def _advance(
     env: Env,
-    stage: Stage[Any],
+    stage: Stage[Any, Any, Any],
     policy: Policy[Any],
     q_exec: np.ndarray,
     period_s: float,
@@ -243,7 +243,7 @@ def _count(t: _Tally, v: Verdict, now: float, cfg: RolloutConfig) -> None:
 
 
 def _finish(
-    r: EpisodeResult, t: _Tally, stage: Stage[Any], steps: int, now: float
+    r: EpisodeResult, t: _Tally, stage: Stage[Any, Any, Any], steps: int, now: float
 ) -> EpisodeResult:
     r.reached = t.reached_t is not None
     r.time_s = float(t.reached_t if t.reached_t is not None else now)

@@ -45,7 +45,17 @@ DEFAULT_SCENE_SEED = 2_000_004
 ranges; chosen among the first seeds >= 2,000,000 as one the shipped arm model solves)."""
 
 ObsT = TypeVar("ObsT")
+FeatT = TypeVar("FeatT")
+"""A task's feature settings of the PFNN input (the arm's ``ArmFeatureConfig``, ...)."""
+ExpT = TypeVar("ExpT")
+"""A task's expert tuning (the arm's ``ExpertConfig``, ...)."""
 ObsT_contra = TypeVar("ObsT_contra", contravariant=True)
+
+class DynamicsRanges(Protocol):
+    """What a task draws an episode's dynamics from (:meth:`Task.dynamics_ranges`)."""
+
+    def draw(self, rng: np.random.Generator) -> object: ...
+
 
 class Policy(Protocol[ObsT_contra]):
     """A controller a rollout can drive: reset at the start, then joint targets each step."""
@@ -77,7 +87,7 @@ class Verdict:
     fell: bool = False
 
 
-class Stage(ABC, Generic[ObsT]):
+class Stage(ABC, Generic[ObsT, FeatT, ExpT]):
     """A task bound to one compiled scene: features, judge, controllers and rows.
 
     Args:
@@ -86,7 +96,7 @@ class Stage(ABC, Generic[ObsT]):
         model: ``scene`` compiled.
     """
 
-    def __init__(self, task: Task[ObsT], scene: Scene, model: mujoco.MjModel) -> None:
+    def __init__(self, task: Task[ObsT, FeatT, ExpT], scene: Scene, model: mujoco.MjModel) -> None:
         self.task = task
         self.scene = scene
         self.model = model
@@ -101,7 +111,7 @@ class Stage(ABC, Generic[ObsT]):
         """The verdict on the state in ``data`` (after a step)."""
 
     @abstractmethod
-    def expert(self, settings: EpisodeSettings, config: Any = None) -> Policy[ObsT]:
+    def expert(self, settings: EpisodeSettings, config: ExpT | None = None) -> Policy[ObsT]:
         """The task's expert on this scene (``config``: its tuning, task-specific)."""
 
     @abstractmethod
@@ -118,7 +128,7 @@ class Stage(ABC, Generic[ObsT]):
         observations: Sequence[ObsT],
         labels: Sequence[np.ndarray],
         control_period_s: float,
-        features: Any,
+        features: FeatT,
         commanded: Sequence[np.ndarray] | None = None,
         phases: Sequence[float] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -182,7 +192,7 @@ class Stage(ABC, Generic[ObsT]):
         return {}
 
 
-class Task(ABC, Generic[ObsT]):
+class Task(ABC, Generic[ObsT, FeatT, ExpT]):
     """A robot doing a job; :meth:`scene` draws a scene, :meth:`stage` binds to one.
 
     Attributes:
@@ -210,7 +220,7 @@ class Task(ABC, Generic[ObsT]):
         *,
         style: str | None = None,
         styled: bool = False,
-    ) -> Stage[ObsT]:
+    ) -> Stage[ObsT, FeatT, ExpT]:
         """This task on ``scene`` (compiled here unless ``model`` is given), in ``style``
         (one of :meth:`styles`; None: the task's own behaviour), the PFNN input holding the
         style's one-hot when ``styled`` (a task without styles refuses both,
@@ -255,10 +265,10 @@ class Task(ABC, Generic[ObsT]):
         return tuple(names)
 
     @abstractmethod
-    def layouts(self, features: Any) -> tuple[Layout, Layout]:
+    def layouts(self, features: FeatT | None) -> tuple[Layout, Layout]:
         """The PFNN input and output layouts of this task for feature settings ``features``."""
 
-    def rollout_config(self, **given: Any) -> RolloutConfig:
+    def rollout_config(self, **given: float) -> RolloutConfig:
         """Episode settings: the task's defaults, overridden by ``given``."""
         from sim.config import RolloutConfig
 
@@ -282,7 +292,7 @@ class Task(ABC, Generic[ObsT]):
         if not isinstance(cfg, DatagenConfig):
             self.check_style(cfg.style)
             return cfg
-        given = {
+        given: dict[str, Any] = {
             **self.datagen_defaults(),
             "features": self.default_features(),
             "expert": self.default_expert_config(),
@@ -295,7 +305,7 @@ class Task(ABC, Generic[ObsT]):
                 f"the {self.robot}'s task supports aggregation "
                 f"{', '.join(self.aggregations)}, not {cfg.aggregation!r}"
             )
-        features = filled.get("features", cfg.features)
+        features: Any = filled.get("features", cfg.features)
         if cfg.styles:
             self.parse_styles(cfg.styles)  # unknown names stop here
             n = len(self.styles())
@@ -333,7 +343,7 @@ class Task(ABC, Generic[ObsT]):
         )
 
     def deploy_source(
-        self, stage: Stage[ObsT], model_path: Path | None, *, dry_run: bool = False
+        self, stage: Stage[ObsT, FeatT, ExpT], model_path: Path | None, *, dry_run: bool = False
     ) -> PFNNTargetSource:
         """The target source ``deploy`` streams on ``stage``: the PFNN of ``model_path`` (None:
         the shipped one) fed the measured state; ``dry_run``: into a mock rig without a real
@@ -348,12 +358,12 @@ class Task(ABC, Generic[ObsT]):
         """The task's own episode settings (:attr:`episode_defaults`)."""
         return dict(self.episode_defaults)
 
-    def default_features(self) -> Any:
+    def default_features(self) -> FeatT | None:
         """The feature settings data generation uses by default."""
         return None
 
     def mirror_rows(
-        self, X: np.ndarray, Y: np.ndarray, P: np.ndarray, features: Any
+        self, X: np.ndarray, Y: np.ndarray, P: np.ndarray, features: FeatT
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The left-right mirror images of rows ``(X, Y, P)``.
 
@@ -362,11 +372,11 @@ class Task(ABC, Generic[ObsT]):
         """
         raise ConfigError(f"the {self.robot}'s {self.name} task has no left-right mirroring")
 
-    def default_expert_config(self) -> Any:
+    def default_expert_config(self) -> ExpT | None:
         """The expert's tuning data generation uses by default."""
         return None
 
-    def dynamics_ranges(self) -> Any:
+    def dynamics_ranges(self) -> DynamicsRanges | None:
         """What :meth:`Stage.randomize_dynamics` draws from; None: the task has none."""
         return None
 

@@ -167,7 +167,7 @@ def _flag_groups() -> tuple[type, ...]:
     """The settings classes whose flags ``datagen`` offers beside its own (each task says
     which it reads: :meth:`sim.task.Task.flag_settings`)."""
     from robopfnn.controller import ArmFeatureConfig
-    from sim.config import ExpertConfig
+    from sim.arm.expert_config import ExpertConfig
 
     return (ArmFeatureConfig, ExpertConfig)
 

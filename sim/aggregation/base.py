@@ -12,7 +12,7 @@ from robopfnn.geometry import TWO_PI
 from sim.task import Policy, Stage
 
 if TYPE_CHECKING:
-    from sim.datagen import DatagenConfig
+    from sim.config import DatagenConfig
     from sim.rollout import EpisodeResult
 
 
@@ -92,6 +92,42 @@ class EpisodeOutcome:
     P: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class StrategySettings:
+    """What the strategies read of data generation's settings (:meth:`of`), and nothing else.
+
+    Attributes:
+        control_period_s: Control period [s].
+        tolerance_m: Goal tolerance [m] (a PFNN that stalls nearer has succeeded).
+        features: The task's feature settings of the PFNN input.
+        handover_steps: Inclusive range of the handover step.
+        handover_clearance_m: Hand over at the first step nearer an obstacle than this [m]
+            (0: at the random step only).
+        mix_beta: Fraction of the way from the PFNN's target to the expert's label that is
+            executed while relabelling.
+    """
+
+    control_period_s: float
+    tolerance_m: float
+    features: Any
+    handover_steps: tuple[int, int] = (5, 150)
+    handover_clearance_m: float = 0.0
+    mix_beta: float = 0.0
+
+    @classmethod
+    def of(cls, cfg: DatagenConfig) -> StrategySettings:
+        """The strategies' part of ``cfg`` (resolved by its task)."""
+        episode = cfg.rollout()
+        return cls(
+            episode.control_period_s,
+            episode.tolerance_m,
+            cfg.features,
+            cfg.handover_steps,
+            cfg.handover_clearance_m,
+            cfg.mix_beta,
+        )
+
+
 class Strategy(Protocol):
     """Makes an episode's policy and turns its record into rows."""
 
@@ -102,11 +138,16 @@ class Strategy(Protocol):
         expert: RestartableExpert,
         pfnn: PhasedPolicy | None,
         rng: np.random.Generator,
-        cfg: DatagenConfig,
+        cfg: StrategySettings,
     ) -> Policy[Any]: ...
 
     def outcome(
-        self, seed: int, cfg: DatagenConfig, stage: Stage[Any], res: EpisodeResult, policy: Any
+        self,
+        seed: int,
+        cfg: StrategySettings,
+        stage: Stage[Any, Any, Any],
+        res: EpisodeResult,
+        policy: Any,
     ) -> EpisodeOutcome: ...
 
 
@@ -121,8 +162,8 @@ def complete_cycle(P: np.ndarray, dP: np.ndarray, start: int, p0: float) -> None
 
 def expert_rows(
     seed: int,
-    cfg: DatagenConfig,
-    stage: Stage[Any],
+    cfg: StrategySettings,
+    stage: Stage[Any, Any, Any],
     res: EpisodeResult,
     expert: RestartableExpert,
     first: int = 0,
@@ -144,7 +185,7 @@ def expert_rows(
     X, Y, P = stage.rows(
         res.observations,
         res.targets,
-        cfg.rollout().control_period_s,
+        cfg.control_period_s,
         cfg.features,
         phases=getattr(expert, "phases", None),
     )

@@ -6,11 +6,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim.aggregation.base import EpisodeOutcome, PhasedPolicy, RestartableExpert, expert_rows
+from sim.aggregation.base import (
+    EpisodeOutcome,
+    PhasedPolicy,
+    RestartableExpert,
+    StrategySettings,
+    expert_rows,
+)
 from sim.task import Policy, Stage
 
 if TYPE_CHECKING:
-    from sim.datagen import DatagenConfig
     from sim.rollout import EpisodeResult
 
 
@@ -24,11 +29,16 @@ class Demonstration:
         expert: RestartableExpert,
         pfnn: PhasedPolicy | None,
         rng: np.random.Generator,
-        cfg: DatagenConfig,
+        cfg: StrategySettings,
     ) -> Policy[Any]:
         return expert
 
     def outcome(
-        self, seed: int, cfg: DatagenConfig, stage: Stage[Any], res: EpisodeResult, policy: Any
+        self,
+        seed: int,
+        cfg: StrategySettings,
+        stage: Stage[Any, Any, Any],
+        res: EpisodeResult,
+        policy: Any,
     ) -> EpisodeOutcome:
         return expert_rows(seed, cfg, stage, res, policy)

@@ -11,13 +11,13 @@ from sim.aggregation.base import (
     EpisodeOutcome,
     PhasedPolicy,
     RestartableExpert,
+    StrategySettings,
     Tracked,
     expert_rows,
 )
 from sim.task import Stage
 
 if TYPE_CHECKING:
-    from sim.datagen import DatagenConfig
     from sim.rollout import EpisodeResult
 
 
@@ -88,7 +88,7 @@ class Handover:
         expert: RestartableExpert,
         pfnn: PhasedPolicy | None,
         rng: np.random.Generator,
-        cfg: DatagenConfig,
+        cfg: StrategySettings,
     ) -> HandoverPolicy:
         assert pfnn is not None
         lo, hi = cfg.handover_steps
@@ -96,7 +96,12 @@ class Handover:
         return HandoverPolicy(pfnn, expert, first, cfg.handover_clearance_m, lo)
 
     def outcome(
-        self, seed: int, cfg: DatagenConfig, stage: Stage[Any], res: EpisodeResult, policy: Any
+        self,
+        seed: int,
+        cfg: StrategySettings,
+        stage: Stage[Any, Any, Any],
+        res: EpisodeResult,
+        policy: Any,
     ) -> EpisodeOutcome:
         hp: HandoverPolicy = policy
         return expert_rows(seed, cfg, stage, res, hp.expert, hp.switch_step, hp.phase_at_switch)

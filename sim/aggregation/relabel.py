@@ -13,13 +13,13 @@ from sim.aggregation.base import (
     EpisodeOutcome,
     PhasedPolicy,
     RestartableExpert,
+    StrategySettings,
     Tracked,
     complete_cycle,
 )
 from sim.task import Stage
 
 if TYPE_CHECKING:
-    from sim.datagen import DatagenConfig
     from sim.rollout import EpisodeResult
 
 STEPS_AFTER_CONTACT = 5
@@ -123,7 +123,11 @@ class RelabelPolicy:
 
 
 def relabel_outcome(
-    seed: int, cfg: DatagenConfig, stage: Stage[Any], res: EpisodeResult, policy: RelabelPolicy
+    seed: int,
+    cfg: StrategySettings,
+    stage: Stage[Any, Any, Any],
+    res: EpisodeResult,
+    policy: RelabelPolicy,
 ) -> EpisodeOutcome:
     """Rows of a relabelled PFNN run: its states, the expert's targets, the PFNN's phase.
 
@@ -142,7 +146,7 @@ def relabel_outcome(
     X, Y, _ = stage.rows(
         res.observations,
         policy.labels,
-        cfg.rollout().control_period_s,
+        cfg.control_period_s,
         cfg.features,
         res.targets,
         policy.phases,
@@ -183,12 +187,17 @@ class Relabel:
         expert: RestartableExpert,
         pfnn: PhasedPolicy | None,
         rng: np.random.Generator,
-        cfg: DatagenConfig,
+        cfg: StrategySettings,
     ) -> RelabelPolicy:
         assert pfnn is not None
-        return RelabelPolicy(pfnn, expert, self.recover, cfg.rollout().tolerance_m, cfg.mix_beta)
+        return RelabelPolicy(pfnn, expert, self.recover, cfg.tolerance_m, cfg.mix_beta)
 
     def outcome(
-        self, seed: int, cfg: DatagenConfig, stage: Stage[Any], res: EpisodeResult, policy: Any
+        self,
+        seed: int,
+        cfg: StrategySettings,
+        stage: Stage[Any, Any, Any],
+        res: EpisodeResult,
+        policy: Any,
     ) -> EpisodeOutcome:
         return relabel_outcome(seed, cfg, stage, res, policy)

@@ -36,9 +36,9 @@ from robopfnn.controller import arc_direction
 from robopfnn.errors import ConfigError
 from sim import robot as robotlib
 from sim.arm.clearance import ClearanceTask
+from sim.arm.expert_config import ExpertConfig, stuck_window
 from sim.arm.features import arm_feature_spec, link_obstacle_features
 from sim.arm.planner import JointPlanner
-from sim.config import ExpertConfig, stuck_window
 from sim.env import GeomClasses
 
 log = logging.getLogger(__name__)

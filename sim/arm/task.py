@@ -128,7 +128,7 @@ class ArmPFNNPolicy:
         return np.asarray(self.controller.step(obs))
 
 
-class ArmStage(Stage[ArmObservation]):
+class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
     """The arm reach on one compiled scene."""
 
     def __init__(self, task: ArmReachTask, scene: Scene, model: mujoco.MjModel) -> None:
@@ -259,7 +259,7 @@ def _arm_sizes(robot: str) -> tuple[int, int]:
     return int(model.nu), feats.arm_feature_spec(model).n_links
 
 
-class ArmReachTask(Task[ArmObservation]):
+class ArmReachTask(Task[ArmObservation, ArmFeatureConfig, ExpertConfig]):
     """The arm reaching a goal among obstacles."""
 
     robot = "arm"
@@ -292,7 +292,11 @@ class ArmReachTask(Task[ArmObservation]):
         return scene_for_goal(self.robot, goal, obstacles=obstacles, seed=seed)
 
     def deploy_source(
-        self, stage: Stage[ArmObservation], model_path: Path | None, *, dry_run: bool = False
+        self,
+        stage: Stage[ArmObservation, ArmFeatureConfig, ExpertConfig],
+        model_path: Path | None,
+        *,
+        dry_run: bool = False,
     ) -> PFNNTargetSource:
         return PFNNTargetSource(stage, stage.pfnn(model_path))
 

@@ -216,8 +216,12 @@ def floor_height(model: mujoco.MjModel) -> float | None:
     return max(heights) if heights else None
 
 
-def imu_odometry(stage: Stage[Any], policy: Policy[Any], imu: AttitudeSensor | None = None,
-                 control_period_s: float | None = None) -> ImuLegOdometry:
+def imu_odometry(
+    stage: Stage[Any, Any, Any],
+    policy: Policy[Any],
+    imu: AttitudeSensor | None = None,
+    control_period_s: float | None = None,
+) -> ImuLegOdometry:
     """The rig's base state for ``policy`` on ``stage``: ``imu``'s attitude and gyro, leg
     odometry from the scene's start with the stance feet the policy predicts (where it
     predicts contacts: the legged PFNN does) among the lowest ones."""

@@ -80,6 +80,9 @@ SPEED_SHARE = 0.4
 :data:`TIME_SLACK_S`)."""
 TIME_SLACK_S = 5.0
 
+LeggedExpertConfig = QuadrupedExpertConfig | BipedExpertConfig
+"""The tuning of a legged robot's expert (its walker's)."""
+
 log = logging.getLogger(__name__)
 
 
@@ -262,10 +265,12 @@ class LeggedPFNNPolicy:
         return self.controller.step(obs.x, obs.q)
 
 
-class LeggedStage(Stage[LeggedObservation]):
+class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConfig]):
     """The legged walk on one compiled scene, in one style (:mod:`sim.legged.styles`): the
     style sets the expert's gait, the route's limits and the future trajectory's speed, and a
     styled input (``styled``) holds its one-hot; without a style, the walker's own limits."""
+
+    task: LeggedWalkTask
 
     def __init__(
         self,
@@ -561,7 +566,7 @@ def _legged_sizes(robot: str) -> tuple[int, int]:
     return int(load_model(robot).nu), len(robot_info(robot).foot_geoms)
 
 
-class LeggedWalkTask(Task[LeggedObservation]):
+class LeggedWalkTask(Task[LeggedObservation, LeggedFeatureConfig, LeggedExpertConfig]):
     """A legged robot walking to a goal around obstacles."""
 
     name = "walk"
@@ -628,7 +633,11 @@ class LeggedWalkTask(Task[LeggedObservation]):
         return tuple(st.name for st in robot_styles(self.robot))
 
     def deploy_source(
-        self, stage: Stage[LeggedObservation], model_path: Path | None, *, dry_run: bool = False
+        self,
+        stage: Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConfig],
+        model_path: Path | None,
+        *,
+        dry_run: bool = False,
     ) -> PFNNTargetSource:
         """The PFNN after a stand-up: the servos are limp until the bus is configured, so the
         robot first ramps to the scene's start pose (:class:`StandUp`); its base state from
@@ -676,7 +685,7 @@ class LeggedWalkTask(Task[LeggedObservation]):
     def dynamics_ranges(self) -> DynamicsRanges:
         return self._dynamics
 
-    def default_expert_config(self) -> Any:
+    def default_expert_config(self) -> LeggedExpertConfig:
         return self.walker.default_config()
 
     def datagen_defaults(self) -> dict[str, float]:
