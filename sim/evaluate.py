@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -30,18 +31,26 @@ from sim.config import EvalConfig
 from sim.registry import task_for
 from sim.rollout import run_episode
 
+if TYPE_CHECKING:
+    from sim.scene import Scene
+
 log = logging.getLogger(__name__)
 
 __all__ = ["EvalConfig", "evaluate", "failure_kinds", "fallback_breakdown", "markdown"]
 
 
 def replay_command(
-    robot: str, seed: int, model: Path | None, max_time_s: float | None, style: str | None = None
+    robot: str,
+    seed: int | str,
+    model: Path | None,
+    max_time_s: float | None,
+    style: str | None = None,
 ) -> str:
-    """The ``robopfnn rollout`` command that replays the PFNN's episode on scene ``seed``
-    (``max_time_s``: the evaluation's own time limit, None for the task's; ``style``: the
-    legged style, None for the default)."""
-    cmd = f"robopfnn rollout --robot {robot} --seed {seed}"
+    """The ``robopfnn rollout`` command that replays the PFNN's episode on scene ``seed`` (or
+    on the scene file of that path) (``max_time_s``: the evaluation's own time limit, None for
+    the task's; ``style``: the legged style, None for the default)."""
+    where = f"--scene {seed}" if isinstance(seed, str) else f"--seed {seed}"
+    cmd = f"robopfnn rollout --robot {robot} {where}"
     if style is not None:
         cmd += f" --style {style}"
     if max_time_s is not None:
@@ -49,7 +58,7 @@ def replay_command(
     return cmd + (f" --model {model}" if model is not None else "")
 
 
-def _failed(seed: int, max_time: float, reason: str) -> dict[str, Any]:
+def _failed(seed: int | None, max_time: float, reason: str) -> dict[str, Any]:
     return {
         "reached": False,
         "success": False,
@@ -135,36 +144,68 @@ def failure_kinds(episodes: list[dict[str, Any]], near_m: float = NEAR_MISS_M) -
 
 
 def evaluate(
-    cfg: EvalConfig, out_dir: str | Path, model_path: Path | None = None
+    cfg: EvalConfig,
+    out_dir: str | Path,
+    model_path: Path | None = None,
+    scenes: Sequence[tuple[str, Scene]] | None = None,
 ) -> dict[str, Any]:
-    """Run both controllers on the same scenes; write and return the report."""
+    """Run both controllers on the same scenes; write and return the report.
+
+    ``scenes``: the user's own evaluation set, ``(name, scene)`` each (scene files, named by
+    their paths), instead of the held-out seeds of ``cfg``.
+    """
     task = task_for(cfg.robot)
     cfg = task.resolve(cfg)
     rcfg = cfg.rollout(task)
+    items: list[tuple[int | str, Scene | None]] = (
+        [(name, sc) for name, sc in scenes]
+        if scenes is not None
+        else [(seed, None) for seed in range(cfg.seed, cfg.seed + cfg.episodes)]
+    )
+    if not items:
+        raise RobopfnnError("evaluate: no scenes to evaluate on")
     # a legged style (evaluate --style) sets the expert's gait and the route's limits
-    stage0 = task.stage(task.scene(cfg.seed), style=cfg.style)
-    stage0.pfnn(model_path, cfg.mode)  # a bad file stops here
+    first = scenes[0][1] if scenes else task.scene(cfg.seed)
+    task.stage(first, style=cfg.style).pfnn(model_path, cfg.mode)  # a bad file stops here
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pf: list[dict[str, Any]] = []
     ex: list[dict[str, Any]] = []
-    for seed in tqdm(range(cfg.seed, cfg.seed + cfg.episodes), desc="evaluate", unit="scene"):
-        scene = task.scene(seed)
-        stage = task.stage(scene, style=cfg.style)
-        for name, rows in (("expert", ex), ("pfnn", pf)):
-            try:
-                pol: Any = (
-                    stage.expert(rcfg.settings())
-                    if name == "expert"
-                    else stage.pfnn(model_path, cfg.mode)
-                )
-                row = run_episode(scene, pol, rcfg, stage=stage).summary()
-                if name == "expert":
-                    row["fallbacks"] = int(pol.fallbacks)
-                rows.append(row)
-            except RobopfnnError as exc:
-                log.warning("%s failed on seed %d: %s", name, seed, exc)
-                rows.append(_failed(seed, rcfg.max_time_s, str(exc)))
+    for key, given in tqdm(items, desc="evaluate", unit="scene"):
+        scene = given if given is not None else task.scene(int(key))
+        _both(task, scene, key, cfg, rcfg, model_path, pf, ex)
+    report = _report(cfg, rcfg, model_path, pf, ex)
+    (out / "report.json").write_text(json.dumps(report, indent=1))
+    (out / "report.md").write_text(markdown(report))
+    plot(report, out / "report.png")
+    return report
+
+
+def _both(task: Any, scene: Scene, key: int | str, cfg: EvalConfig, rcfg: Any,
+          model_path: Path | None, pf: list[dict[str, Any]], ex: list[dict[str, Any]]) -> None:
+    """The expert's and the PFNN's episode on ``scene`` (``key``: its seed or file), appended
+    to ``ex`` and ``pf``."""
+    stage = task.stage(scene, style=cfg.style)
+    for name, rows in (("expert", ex), ("pfnn", pf)):
+        try:
+            pol: Any = (
+                stage.expert(rcfg.settings())
+                if name == "expert"
+                else stage.pfnn(model_path, cfg.mode)
+            )
+            row = run_episode(scene, pol, rcfg, stage=stage).summary()
+            if name == "expert":
+                row["fallbacks"] = int(pol.fallbacks)
+        except RobopfnnError as exc:
+            log.warning("%s failed on %s: %s", name, key, exc)
+            row = _failed(scene.seed, rcfg.max_time_s, str(exc))
+        if isinstance(key, str):
+            row["scene"] = key
+        rows.append(row)
+
+
+def _report(cfg: EvalConfig, rcfg: Any, model_path: Path | None, pf: list[dict[str, Any]],
+            ex: list[dict[str, Any]]) -> dict[str, Any]:
     report: dict[str, Any] = {
         "config": {
             **asdict(cfg),
@@ -179,15 +220,16 @@ def evaluate(
     e_rate = report["expert"]["success_rate"]
     report["pfnn_vs_expert"] = report["pfnn"]["success_rate"] / e_rate if e_rate else None
     report["by_expert_fallback"] = fallback_breakdown(pf, ex)
-    report["pfnn_failed_seeds"] = [e["seed"] for e in pf if not e["success"]]
+    failed = [e.get("scene", e["seed"]) for e in pf if not e["success"]]
+    report["pfnn_failed_seeds"] = [f for f in failed if not isinstance(f, str)]
+    if any("scene" in e for e in pf):
+        report["scene_files"] = [e["scene"] for e in pf]
+        report["pfnn_failed_scenes"] = [f for f in failed if isinstance(f, str)]
     report["replay"] = {
-        str(s): replay_command(cfg.robot, s, model_path, cfg.max_time_s, cfg.style)
-        for s in report["pfnn_failed_seeds"]
+        str(f): replay_command(cfg.robot, f, model_path, cfg.max_time_s, cfg.style)
+        for f in failed
     }
     report["pfnn_failures"] = failure_kinds(pf)
-    (out / "report.json").write_text(json.dumps(report, indent=1))
-    (out / "report.md").write_text(markdown(report))
-    plot(report, out / "report.png")
     return report
 
 
@@ -227,9 +269,13 @@ def markdown(report: dict[str, Any]) -> str:
             str(e["episodes_with_collision"]),
         ),
     ]
+    files = report.get("scene_files")
+    which = (
+        f"{len(files)} scene files" if files
+        else f"{c['episodes']} held-out scenes, seeds {c['seed']}..{c['seed'] + c['episodes'] - 1}"
+    )  # fmt: skip
     lines = [
-        f"# {c['robot'].capitalize()} evaluation: PFNN vs expert ({c['episodes']} held-out scenes, "
-        f"seeds {c['seed']}..{c['seed'] + c['episodes'] - 1})",
+        f"# {c['robot'].capitalize()} evaluation: PFNN vs expert ({which})",
         "",
         f"Success = within {c['tolerance_m'] * 100:.0f} cm of the goal within "
         f"{c['max_time_s']:.0f} s with no obstacle contact and no fall. Model: {report['model']}.",
@@ -254,11 +300,15 @@ def markdown(report: dict[str, Any]) -> str:
     failed = report.get("pfnn_failed_seeds")
     if failed:
         lines += [f"PFNN failed on seeds: {', '.join(str(s) for s in failed)}.", ""]
+    failed_files = report.get("pfnn_failed_scenes")
+    if failed_files:
+        lines += [f"PFNN failed on: {', '.join(failed_files)}.", ""]
+    if failed or failed_files:
         replay = report.get("replay") or {}
         if replay:
             lines += ["Replay a failure:", "", *[f"    {c}" for c in replay.values()], ""]
     kinds = report.get("pfnn_failures")
-    if kinds and failed:
+    if kinds and (failed or failed_files):
         lines += [
             f"PFNN failures by kind: {kinds.get('fall', 0)} fell, "
             f"{kinds['contact']} touched an obstacle, "

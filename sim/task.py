@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     from sim.config import EvalConfig, RolloutConfig
     from sim.deploy import PFNNTargetSource
     from sim.scene import Scene
+    from sim.scene_file import SceneSpec
 
 DEFAULT_SCENE_SEED = 2_000_004
 """Seed of the built-in default scene of every task (outside the training and evaluation seed
@@ -341,6 +342,23 @@ class Task(ABC, Generic[ObsT, FeatT, ExpT]):
             f"the {self.robot}'s {self.name} task takes no --goal or --obstacles: its scenes "
             "are drawn from a seed (the scenes datagen and evaluate use)"
         )
+
+    def scene_from_spec(self, spec: SceneSpec) -> Scene:
+        """The scene of a scene file's contents (:mod:`sim.scene_file`), with the defaults the
+        file leaves out filled in, checked against what this task can run.
+
+        Raises:
+            ConfigError: what is wrong, naming the key.
+        """
+        raise ConfigError(f"the {self.robot}'s {self.name} task reads no scene files")
+
+    def goal_from_text(self, text: str) -> dict[str, float]:
+        """A goal as ``--goal`` gives it, as a scene file's ``[goal]`` keys (x, y, z).
+
+        Raises:
+            ConfigError: malformed.
+        """
+        raise ConfigError(f"the {self.robot}'s {self.name} task takes no --goal")
 
     def deploy_source(
         self, stage: Stage[ObsT, FeatT, ExpT], model_path: Path | None, *, dry_run: bool = False

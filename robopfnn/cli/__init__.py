@@ -34,6 +34,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "robopfnn.cli.pfnn",
     "robopfnn.cli.replay",
     "robopfnn.cli.robots",
+    "robopfnn.cli.scene",
     "robopfnn.cli.sim",
 )
 

@@ -204,7 +204,7 @@ def _register_mock_rig(sub: Subparsers) -> None:
     p.add_argument("--physics", action="store_true",
                    help="present values from a MuJoCo simulation of the robot in its scene")
     p.add_argument("--goal", default=None,
-                   help="with --physics: goal X,Y,Z [m] of the scene (as deploy --goal)")
+                   help="with --physics: goal of the scene, as deploy --goal")
     p.add_argument("--imu-id", type=_servo_id, default=None, metavar="ID",
                    help="a floating-base robot's IMU: a virtual OpenCR board at this ID "
                         "(default 200, as on the ROBOTIS OP3), fed by the simulated trunk "
@@ -214,6 +214,9 @@ def _register_mock_rig(sub: Subparsers) -> None:
                         "state (time, joints, base position and orientation; a floating base "
                         "also where it was when the servos last let go) to this JSON")
     add_flags(p, SceneFlags)
+    p.add_argument("--scene", type=in_file(), default=None, metavar="FILE",
+                   help="with --physics: the scene of a scene file, or an MJCF course with "
+                        "--goal (as rollout --scene)")
     p.set_defaults(func=_cmd_mock_rig)
 
 
@@ -224,11 +227,15 @@ def _register_deploy(sub: Subparsers) -> None:
                    help=_SERVO_MAP_HELP)
     p.add_argument("--port", default=None, help="serial device or URL (not with --dry-run)")
     add_flags(p, PortFlags)
-    p.add_argument("--goal", default=None, help="goal X,Y,Z [m] for the PFNN controller")
+    p.add_argument("--goal", default=None,
+                   help="goal of the PFNN controller: the arm's X,Y,Z, a legged robot's X,Y [m]")
     p.add_argument("--model", type=in_file(), default=None, help="PFNN model file")
     p.add_argument("--trajectory", type=in_file(), default=None,
                    help="stream a CSV/npz joint trajectory instead of the controller")
     add_flags(p, SceneFlags)
+    p.add_argument("--scene", type=in_file(), default=None, metavar="FILE",
+                   help="the scene of a scene file, or an MJCF course with --goal (as rollout "
+                        "--scene)")
     add_flags(p, DeployFlags)
     p.add_argument("--log", type=out_file(".csv", beside=(".png", ".json")),
                    default=Path("deploy_log.csv"),
@@ -405,13 +412,20 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scene(robot: str, goal_text: str | None, flags: SceneFlags) -> Scene | None:
-    """The scene the scene flags name, built as ``rollout`` builds it: ``--scene-seed S`` is
-    the task's scene S (``rollout --seed S``), ``--goal`` the goal among ``--obstacles``
-    random obstacles of ``--seed`` (``rollout --goal ... --obstacles N --seed S``); None when
-    neither is given."""
+def _scene(robot: str, goal_text: str | None, flags: SceneFlags,
+           scene_path: Path | None = None) -> Scene | None:
+    """The scene the scene flags name, built as ``rollout`` builds it: ``--scene FILE`` a
+    scene file's (or an MJCF course's, with ``--goal``), ``--scene-seed S`` the task's scene S
+    (``rollout --seed S``), ``--goal`` the goal among ``--obstacles`` random obstacles of
+    ``--seed`` (``rollout --goal ... --obstacles N --seed S``); None when none is given."""
+    from robopfnn.cli._scene import resolve_scene
     from sim.registry import task_for
 
+    if scene_path is not None:
+        if flags.scene_seed is not None or flags.obstacles:
+            raise ConfigError("--scene gives the scene: --scene-seed and --obstacles go "
+                              "without it")
+        return resolve_scene(robot, scene_path, goal_text, None, None)[1]
     if flags.scene_seed is not None:
         if goal_text is not None:
             raise ConfigError("--scene-seed draws the whole scene, its goal included: give "
@@ -436,8 +450,9 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
     flags: SceneFlags = from_args(SceneFlags, args)
     port_flags: PortFlags = from_args(PortFlags, args)
     if not args.physics and (args.goal is not None or flags.scene_seed is not None
-                             or flags.obstacles):
-        raise ConfigError("--goal, --obstacles and --scene-seed choose the scene of --physics")
+                             or flags.obstacles or args.scene is not None):
+        raise ConfigError("--goal, --obstacles, --scene-seed and --scene choose the scene of "
+                          "--physics")
     servo_map = _servo_map(args.robot, args.servo_map)
     config = MockRigConfig(
         baudrate=port_flags.baud or servo_map.baudrate, wire_time=args.wire_time,
@@ -452,7 +467,7 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")
         from sim.physics_rig import bare_scene, physics_plant
 
-        scene = _scene(args.robot, args.goal, flags) or bare_scene(args.robot)
+        scene = _scene(args.robot, args.goal, flags, args.scene) or bare_scene(args.robot)
         plant = physics_plant(scene)
         imu = plant.imu
         what = (f"physics, {len(scene.obstacles)} obstacles, goal "
@@ -644,14 +659,15 @@ def _check_deploy_flags(args: argparse.Namespace, flags: SceneFlags) -> None:
 
     if (args.port is None) == (not args.dry_run):
         raise ConfigError("give exactly one of --port P or --dry-run")
-    wants_goal = args.goal is not None or flags.scene_seed is not None
+    wants_goal = args.goal is not None or flags.scene_seed is not None or args.scene is not None
     if wants_goal == (args.trajectory is not None):
-        raise ConfigError("give exactly one of --goal X,Y,Z, --scene-seed S or --trajectory FILE")
+        raise ConfigError("give exactly one of --goal, --scene-seed S, --scene FILE or "
+                          "--trajectory FILE")
     if args.trajectory is not None and args.model is not None:
         raise ConfigError("--model drives the PFNN controller; --trajectory streams a file instead")
     if args.fault and not args.dry_run:
         raise ConfigError("--fault only works with --dry-run")
-    if args.trajectory is not None and flags.obstacles:
+    if args.trajectory is not None and (flags.obstacles or args.scene is not None):
         raise ConfigError("--obstacles places obstacles around a goal: it needs --goal")
     check_output_file(args.log, (".csv",), beside=(".png", ".json"))
 
@@ -667,7 +683,7 @@ def _deploy_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFl
         rate = dflags.rate or 100.0
         return TrajectorySource(q, t_s, rate), rate, f"trajectory {args.trajectory}", None
     _require_sim_seam()
-    scene = _scene(args.robot, args.goal, flags)
+    scene = _scene(args.robot, args.goal, flags, args.scene)
     assert scene is not None
     source = _pfnn_source(args.robot, scene, args.model, args.dry_run)
     rate = dflags.rate or _model_rate_hz(args.robot, args.model)

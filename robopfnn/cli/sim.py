@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from robopfnn.cli._paths import check_output_file, in_file, out_dir, out_file
+from robopfnn.cli._paths import check_output_file, in_file, in_path, out_dir, out_file
 from robopfnn.errors import ConfigError
 from robopfnn.params import bounded, flag_name
 
@@ -64,9 +64,9 @@ def _register_datagen(sub: Any) -> None:
 
 
 def _register_rollout(sub: Any) -> None:
+    from robopfnn.cli._scene import add_scene_flags
     from robopfnn.params import add_flags
     from sim.config import RolloutConfig
-    from sim.registry import task_names
 
     r = sub.add_parser(
         "rollout",
@@ -77,20 +77,7 @@ def _register_rollout(sub: Any) -> None:
         "datagen and evaluate exactly; without --model the shipped default model. Prints one "
         "line; --json writes the summary (keys: " + ", ".join(ROLLOUT_KEYS) + ", ...).",
     )
-    r.add_argument("--robot", default="arm", choices=task_names(), help="robot (its task) [arm]")
-    r.add_argument(
-        "--goal",
-        help="goal X,Y,Z in metres (world frame): the arm's end effector, or a legged robot's "
-        "base on the floor (Z ignored); write --goal=-0.1,0.2,0.2 when X is negative",
-    )
-    r.add_argument(
-        "--obstacles", type=bounded(int, ge=0, le=12), help="number of random obstacles (0..12)"
-    )
-    r.add_argument(
-        "--seed",
-        type=bounded(int, ge=0, le=2**32 - 1),
-        help="seed of the scene (random obstacles and goal)",
-    )
+    add_scene_flags(r)
     r.add_argument("--model", type=in_file(), help="PFNN model file (default: the shipped model)")
     r.add_argument("--expert", action="store_true", help="drive with the expert instead")
     r.add_argument(
@@ -128,6 +115,13 @@ def _register_evaluate(sub: Any) -> None:
     )
     add_flags(e, EvalConfig)
     e.add_argument("--model", type=in_file(), help="PFNN model file (default: the shipped model)")
+    e.add_argument(
+        "--scene",
+        type=in_path(),
+        metavar="FILE_OR_DIR",
+        help="evaluate on your own scenes: a scene file, or a folder of them (*.toml), "
+        "instead of the held-out seeds (the files' robot)",
+    )
     e.add_argument("--json", type=out_file(".json"), help="report JSON path [OUT/report.json]")
     e.add_argument("-o", "--output", type=out_dir(), default=Path("eval"), help="report dir [eval]")
     e.set_defaults(func=_evaluate)
@@ -190,28 +184,19 @@ def _check_model_file(path: Path, robot: str) -> None:
     load_model(path, robot=robot)
 
 
-def _rollout_scene(args: argparse.Namespace, task: Any) -> Any:
-    """The scene: ``--seed`` alone is the task's scene of that seed (as datagen and evaluate
-    draw it); ``--goal`` or ``--obstacles`` ask the task for a goal among obstacles; neither,
-    the task's default scene."""
-    if args.goal is None and args.obstacles is None:
-        return task.default_scene() if args.seed is None else task.scene(args.seed)
-    return task.scene_for_goal(args.goal, args.obstacles, args.seed)
-
-
 def _rollout(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from sim.registry import task_for
+    from robopfnn.cli._scene import resolve_scene
     from sim.render import VideoRecorder
     from sim.rollout import run_episode
 
+    task, scene, label = resolve_scene(args.robot, args.scene, args.goal, args.obstacles,
+                                       args.seed)  # fmt: skip
     if args.model is not None and not args.expert:
-        _check_model_file(args.model, args.robot)  # before any scene is built
-    task = task_for(args.robot)
-    task.check_style(args.style)  # an unknown name stops before any scene
+        _check_model_file(args.model, task.robot)
+    task.check_style(args.style)
     given = {f: getattr(args, f) for f in ("max_time_s", "tolerance_m") if hasattr(args, f)}
     cfg = task.rollout_config(**given)
-    scene = _rollout_scene(args, task)
     stage = task.stage(scene, style=args.style)
     policy: Any = (
         stage.expert(cfg.settings()) if args.expert else stage.pfnn(args.model, args.runtime)
@@ -230,6 +215,8 @@ def _rollout(args: argparse.Namespace) -> int:
     )
     summary = res.summary()
     summary.update(
+        robot=task.robot,
+        scene=label,
         goal=list(scene.goal),
         obstacles=len(scene.obstacles),
         controller="expert" if args.expert else "pfnn",
@@ -251,7 +238,7 @@ def _rollout(args: argparse.Namespace) -> int:
         f"final error {res.final_error_m * 100:.1f} cm, "
         f"min clearance {res.min_clearance_m * 100:.1f} cm, {res.collisions} collision steps"
         + (f", fell ({res.falls} steps)" if res.falls else "")
-        + f" ({summary['controller']}, {len(scene.obstacles)} obstacles, seed {scene.seed})"
+        + f" ({summary['controller']}, {label})"
         + (f", video {args.video}" if args.video else "")
     )
     return 0 if res.success else 1
@@ -262,12 +249,16 @@ def _evaluate(args: argparse.Namespace) -> int:
     from sim.evaluate import EvalConfig, evaluate
     from sim.registry import task_for
 
-    cfg = task_for(args.robot).resolve(from_args(EvalConfig, args))
+    scenes = None if args.scene is None else _scene_set(args.scene, args.robot)
+    robot = args.robot if scenes is None else scenes[0][1].robot
+    cfg = task_for(robot).resolve(from_args(EvalConfig, args, robot=robot))
+    if scenes is not None:
+        cfg = dataclasses.replace(cfg, episodes=len(scenes))
     if args.model is not None:
         _check_model_file(args.model, cfg.robot)
     for name in ("report.json", "report.md", "report.png"):
         check_output_file(args.output / name)
-    report = evaluate(cfg, args.output, args.model)
+    report = evaluate(cfg, args.output, args.model, scenes)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text((args.output / "report.json").read_text())
@@ -275,6 +266,26 @@ def _evaluate(args: argparse.Namespace) -> int:
     print(
         f"evaluate: PFNN success {p['success_rate'] * 100:.1f} %, "
         f"expert {e['success_rate'] * 100:.1f} % "
-        f"on {cfg.episodes} held-out scenes; report in {args.output}"
+        f"on {cfg.episodes} {'scenes of yours' if scenes else 'held-out scenes'}; "
+        f"report in {args.output}"
     )
     return 0
+
+
+def _scene_set(path: Path, robot: str) -> list[tuple[str, Any]]:
+    """The scenes of a scene file or of a folder's ``*.toml`` files, all of one robot (the
+    files' own; ``robot``, the flag's, must agree unless it is the flag's default)."""
+    from sim.config import EvalConfig
+    from sim.scene_file import load_scene
+
+    files = sorted(path.glob("*.toml")) if path.is_dir() else [path]
+    if not files:
+        raise ConfigError(f"--scene {path}: the folder holds no scene files (*.toml)")
+    out = [(str(f), load_scene(f)[1]) for f in files]
+    robots = sorted({sc.robot for _, sc in out})
+    if len(robots) > 1:
+        raise ConfigError(f"--scene {path}: scenes of several robots ({', '.join(robots)})")
+    default = next(f.default for f in dataclasses.fields(EvalConfig) if f.name == "robot")
+    if robot not in (robots[0], default):
+        raise ConfigError(f"--scene {path}: scenes of the {robots[0]}, not of the {robot}")
+    return out

@@ -8,7 +8,10 @@ obstacle, else :class:`robopfnn.errors.ConfigError` says which.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
+from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
@@ -16,14 +19,20 @@ from sim.arm.scenes import SceneConfig, random_scene, scene_from_seed
 from sim.scene import Scene, compile_scene
 from sim.task import DEFAULT_SCENE_SEED
 
+if TYPE_CHECKING:
+    from sim.scene_file import SceneSpec
+
 DEFAULT_OBSTACLES = 4
 
 
 def default_scene(robot: str = "arm") -> Scene:
-    """The built-in scene and goal used when no goal is given."""
-    return scene_from_seed(
+    """The built-in scene and goal used when no goal is given (drawn like the scenes of
+    seeds, with :data:`DEFAULT_OBSTACLES` obstacles: not the scene of any seed, so it names
+    none)."""
+    drawn = scene_from_seed(
         robot, DEFAULT_SCENE_SEED, SceneConfig(n_obstacles=(DEFAULT_OBSTACLES,) * 2)
     )
+    return replace(drawn, seed=None)
 
 
 def parse_goal(text: str) -> np.ndarray:
@@ -97,3 +106,67 @@ def scene_for_goal(
     return random_scene(
         robot, np.random.default_rng(s), SceneConfig(), goal=g, q_goal=q_goal, n_obstacles=n, seed=s
     )
+
+
+def arm_scene_from_spec(spec: SceneSpec) -> Scene:
+    """The arm's scene of a scene file's contents: the start joints (default: home), the goal
+    and its witness posture (default: solved by IK), checked: the goal reachable and clear of
+    every obstacle by 2 cm, no obstacle touching the arm at its start.
+
+    Raises:
+        ConfigError: what is wrong, naming the key.
+    """
+    from sim.arm.expert import solve_position_ik
+
+    if spec.start:
+        raise ConfigError("start.x/y/yaw place a legged robot; the arm's base is fixed "
+                          "(give start.joints)")  # fmt: skip
+    missing = [k for k in ("x", "y", "z") if k not in spec.goal]
+    if missing:
+        raise ConfigError(f"goal.{missing[0]}: missing (the arm's goal is a point x, y, z)")
+    for i, ob in enumerate(spec.obstacles):
+        if not np.all(np.isfinite(ob.pos)):
+            raise ConfigError(f"obstacles[{i}].pos: the arm's obstacles need x, y and z")
+    home = default_scene(spec.robot).q_start
+    q_start = _joints(spec.start_joints, home, "start.joints")
+    g = np.array([spec.goal["x"], spec.goal["y"], spec.goal["z"]])
+    if g[2] < 0.0:
+        raise ConfigError(f"goal: {tuple(g)} is below the floor (z < 0)")
+    for i, ob in enumerate(spec.obstacles):
+        d = ob.distance_to_point(g)
+        if d < 0.02:
+            where = "inside" if d < 0 else f"{d * 100:.1f} cm from"
+            raise ConfigError(f"goal: {tuple(float(x) for x in g)} is {where} obstacles[{i}]")
+    goal = (float(g[0]), float(g[1]), float(g[2]))
+    model = compile_scene(Scene(spec.robot, spec.obstacles, goal, q_start))
+    _start_clear(model, q_start)
+    if spec.goal_joints is not None:
+        q_goal = _joints(spec.goal_joints, home, "goal.joints")
+    else:
+        solved = solve_position_ik(model, g, np.asarray(q_start))
+        if solved is None:
+            raise ConfigError(f"goal: {tuple(float(x) for x in g)} is out of the arm's reach")
+        q_goal = tuple(float(v) for v in solved)
+    return Scene(spec.robot, spec.obstacles, goal, q_start, q_goal, spec.seed)
+
+
+def _joints(
+    given: tuple[float, ...] | None, home: tuple[float, ...], key: str
+) -> tuple[float, ...]:
+    if given is None:
+        return tuple(home)
+    if len(given) != len(home):
+        raise ConfigError(f"{key}: the arm has {len(home)} joints, got {len(given)} angles")
+    return tuple(given)
+
+
+def _start_clear(model: mujoco.MjModel, q_start: tuple[float, ...]) -> None:
+    """Refuse obstacles that touch the arm at its start pose."""
+    from sim.env import GeomClasses, count_contacts
+
+    data = mujoco.MjData(model)
+    adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+    data.qpos[adr] = q_start
+    mujoco.mj_forward(model, data)
+    if count_contacts(data, GeomClasses(model)).obstacle:
+        raise ConfigError("obstacles: one touches the arm at its start pose")

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from functools import cache, cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -31,7 +31,7 @@ from robopfnn.controller import (
 from robopfnn.layout import Layout
 from sim.arm import features as feats
 from sim.arm.expert import Expert, ExpertConfig, stuck_window
-from sim.arm.goals import parse_goal, scene_for_goal
+from sim.arm.goals import arm_scene_from_spec, parse_goal, scene_for_goal
 from sim.arm.guide import GuideField
 from sim.arm.scenes import SceneConfig, scene_from_seed
 from sim.config import EpisodeSettings, Mode
@@ -40,6 +40,9 @@ from sim.env import GeomClasses, count_contacts
 from sim.robot import EE_SITE, load_model
 from sim.scene import Scene, compile_scene
 from sim.task import Stage, Task, Verdict
+
+if TYPE_CHECKING:
+    from sim.scene_file import SceneSpec
 
 DISTMAX_M = 0.25
 """Range of the obstacle-distance features [m] (what the shipped models were trained with)."""
@@ -290,6 +293,12 @@ class ArmReachTask(Task[ArmObservation, ArmFeatureConfig, ExpertConfig]):
     ) -> Scene:
         goal = None if goal_text is None else parse_goal(goal_text)
         return scene_for_goal(self.robot, goal, obstacles=obstacles, seed=seed)
+
+    def scene_from_spec(self, spec: SceneSpec) -> Scene:
+        return arm_scene_from_spec(spec)
+
+    def goal_from_text(self, text: str) -> dict[str, float]:
+        return dict(zip(("x", "y", "z"), (float(v) for v in parse_goal(text)), strict=True))
 
     def deploy_source(
         self,

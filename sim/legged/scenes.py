@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -33,6 +33,9 @@ from robopfnn.errors import ConfigError, FileFormatError
 from sim import robot as robotlib
 from sim.legged.route import FloorRoute, obstacle_footprint
 from sim.scene import Obstacle, Scene, SpecFactory, build_spec, default_spec_factory
+
+if TYPE_CHECKING:
+    from sim.scene_file import SceneSpec
 
 TERRAIN_HFIELD = "terrain"
 """Name of the height-field asset and geom of a scene with terrain."""
@@ -349,7 +352,6 @@ def random_legged_scene(
         raise ConfigError(f"robot {robot!r} has a fixed base; legged scenes need a free one")
     model = (factory or default_spec_factory(robot))().compile()
     foot = robot_footprint(model, info)
-    keep_out = foot.radius + cfg.clearance_m
     start = np.zeros(2)
     yaw = _r4(rng.uniform(-np.pi, np.pi))
     dist = rng.uniform(*cfg.goal_distance)
@@ -362,6 +364,37 @@ def random_legged_scene(
     goal_z = _r4(float(terrain.height(goal)) if terrain is not None else 0.0)
     n = int(rng.integers(cfg.n_obstacles[0], cfg.n_obstacles[1] + 1))
     q_start = tuple(float(x) for x in home_joints(model))
+    obstacles = _place_obstacles(
+        rng, cfg, LeggedScene(robot, (), (goal[0], goal[1], goal_z), q_start), start, n, foot
+    )
+    return LeggedScene(
+        robot=robot,
+        obstacles=tuple(obstacles),
+        goal=(float(goal[0]), float(goal[1]), goal_z),
+        q_start=q_start,
+        seed=seed,
+        start=(float(start[0]), float(start[1]), yaw),
+        terrain=terrain,
+    )
+
+
+def _place_obstacles(
+    rng: np.random.Generator,
+    cfg: LeggedSceneConfig,
+    scene: LeggedScene,
+    start: np.ndarray,
+    n: int,
+    foot: Footprint,
+) -> tuple[Obstacle, ...]:
+    """``n`` obstacles drawn from ``rng`` across and around the line from ``start`` ``(2,)``
+    to ``scene``'s goal, each clear of both by the robot's footprint and
+    ``cfg.clearance_m``, none cutting the goal off; the first always across the line.
+
+    Raises:
+        ConfigError: they could not be placed in ``cfg.max_tries`` tries each.
+    """
+    keep_out = foot.radius + cfg.clearance_m
+    goal = np.array(scene.goal[:2])
     obstacles: list[Obstacle] = []
     tries = 0
     while len(obstacles) < n:
@@ -376,7 +409,7 @@ def random_legged_scene(
         if min(float(fp.distance(start)), float(fp.distance(goal))) < keep_out:
             continue
         trial = LeggedScene(
-            robot, (*obstacles, ob), (goal[0], goal[1], goal_z), q_start, start=(0, 0, 0)
+            scene.robot, (*obstacles, ob), scene.goal, scene.q_start, start=(0, 0, 0)
         )
         try:
             route = FloorRoute(trial, foot.half_width, cfg.route_margin_m)
@@ -385,15 +418,174 @@ def random_legged_scene(
         if not math.isfinite(route.length(start)):
             continue
         obstacles.append(ob)
-    return LeggedScene(
-        robot=robot,
-        obstacles=tuple(obstacles),
-        goal=(float(goal[0]), float(goal[1]), goal_z),
-        q_start=q_start,
-        seed=seed,
-        start=(float(start[0]), float(start[1]), yaw),
-        terrain=terrain,
-    )
+    return tuple(obstacles)
+
+
+MAX_GOAL_DISTANCE_M = 10.0
+"""Farthest goal from the start [m]: the route planner, the time limit and the shipped models
+are made for courses of a few metres."""
+
+
+def parse_floor_goal(text: str) -> tuple[float, float]:
+    """``"X,Y"`` [m] -> ``(x, y)``, a place on the floor.
+
+    Raises:
+        ConfigError: anything else, a heading ``X,Y,YAW`` included (the walk is judged on the
+            base's position only).
+    """
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) == 3:
+        raise ConfigError(
+            f"goal {text!r}: a heading at the goal is not judged by the walk (its verdict is "
+            "the base's position); give X,Y"
+        )
+    if len(vals) != 2 or not all(math.isfinite(v) for v in vals):
+        raise ConfigError(f"malformed goal {text!r}: expected two finite numbers X,Y in metres")
+    return vals[0], vals[1]
+
+
+def check_legged_goal(scene: LeggedScene, foot: Footprint, cfg: LeggedSceneConfig) -> None:
+    """Refuse a goal the robot cannot walk to in ``scene``: too near the start or too far
+    from it, inside or against an obstacle (the robot's footprint must fit there), or with no
+    route round the obstacles.
+
+    Raises:
+        ConfigError: which, in one line.
+    """
+    goal, start = np.array(scene.goal[:2]), np.array(scene.start[:2])
+    where = f"goal {float(goal[0]):g},{float(goal[1]):g}"
+    dist = float(np.linalg.norm(goal - start))
+    keep_out = foot.radius + cfg.clearance_m
+    if dist < keep_out:
+        raise ConfigError(f"{where} is {dist:.2f} m from the start: nearer than the robot's "
+                          f"footprint ({keep_out:.2f} m)")  # fmt: skip
+    if dist > MAX_GOAL_DISTANCE_M:
+        raise ConfigError(f"{where} is {dist:.1f} m from the start: out of range (at most "
+                          f"{MAX_GOAL_DISTANCE_M:g} m)")  # fmt: skip
+    for i, ob in enumerate(scene.obstacles):
+        d = float(obstacle_footprint(ob).distance(goal))
+        if d < keep_out:
+            what = "inside" if d < 0 else f"{d:.2f} m from"
+            raise ConfigError(
+                f"{where} is {what} obstacle {i} ({ob.kind} at {ob.pos[0]:g},{ob.pos[1]:g}): "
+                f"the robot needs {keep_out:.2f} m round it"
+            )
+    try:
+        route = FloorRoute(scene, foot.half_width, cfg.route_margin_m)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    if not math.isfinite(route.length(start)):
+        raise ConfigError(f"{where} has no route from the start round the obstacles")
+
+
+def legged_scene_for_goal(
+    robot: str,
+    goal: tuple[float, float],
+    *,
+    obstacles: int | None = None,
+    seed: int | None = None,
+    config: LeggedSceneConfig | None = None,
+    default_seed: int = 0,
+) -> LeggedScene:
+    """The scene of a goal on the floor given by the user, checked (:func:`check_legged_goal`).
+
+    Args:
+        robot: A floating-base robot.
+        goal: ``(x, y)`` [m] on the floor, in the frame of the start (at the origin).
+        obstacles: Draw this many obstacles around the start and the goal (the start facing
+            the goal), from ``seed`` (default 0); None: the obstacles, start and floor of the
+            scene of ``seed`` (default ``default_seed``) with the goal moved.
+        seed: See ``obstacles``.
+        config: How obstacles are drawn (the task's).
+        default_seed: The scene whose obstacles a goal alone is put among.
+
+    Raises:
+        ConfigError: a bad obstacle count, or a goal the robot cannot walk to.
+    """
+    cfg = config or LeggedSceneConfig()
+    if obstacles is not None and not 0 <= obstacles <= 12:
+        raise ConfigError(f"--obstacles must be in 0..12, got {obstacles}")
+    model = default_spec_factory(robot)().compile()
+    foot = robot_footprint(model, robotlib.robot_info(robot))
+    g = (_r4(goal[0]), _r4(goal[1]))
+    if obstacles is None:
+        base = legged_scene_from_seed(robot, default_seed if seed is None else seed, cfg)
+        gz = _r4(float(base.terrain.height(np.array(g))) if base.terrain is not None else 0.0)
+        scene = replace(base, goal=(g[0], g[1], gz))
+    else:
+        s = 0 if seed is None else seed
+        yaw = _r4(math.atan2(g[1], g[0])) if g != (0.0, 0.0) else 0.0
+        q_start = tuple(float(x) for x in home_joints(model))
+        bare = LeggedScene(robot, (), (g[0], g[1], 0.0), q_start, seed=s, start=(0.0, 0.0, yaw))
+        check_legged_goal(bare, foot, cfg)
+        placed = _place_obstacles(
+            np.random.default_rng(s), cfg, bare, np.zeros(2), obstacles, foot
+        )
+        scene = replace(bare, obstacles=placed)
+    check_legged_goal(scene, foot, cfg)
+    return scene
+
+
+def legged_scene_from_spec(spec: SceneSpec, config: LeggedSceneConfig | None = None) -> LeggedScene:
+    """A legged robot's scene of a scene file's contents: the floor (flat, or the terrain),
+    the start (default: at the origin facing the goal, the home joints), the goal on the floor
+    (its z the floor's height there unless given), obstacles standing on the floor where their
+    z is left out; checked: boxes and vertical cylinders only, each tall enough for the ray fan
+    at the base's height to see and clear of the start, and a goal the robot can walk to
+    (:func:`check_legged_goal`).
+
+    Raises:
+        ConfigError: what is wrong, naming the key.
+    """
+    cfg = config or LeggedSceneConfig()
+    model = default_spec_factory(spec.robot)().compile()
+    foot = robot_footprint(model, robotlib.robot_info(spec.robot))
+    for k in ("x", "y"):
+        if k not in spec.goal:
+            raise ConfigError(f"goal.{k}: missing (a legged robot's goal is a place x, y)")
+    if spec.goal_joints is not None:
+        raise ConfigError("goal.joints: a legged robot's goal is a place on the floor")
+    terrain = None if spec.terrain is None else Terrain(**spec.terrain)
+    gx, gy = spec.goal["x"], spec.goal["y"]
+    gz = spec.goal.get("z", float(terrain.height(np.array([gx, gy]))) if terrain else 0.0)
+    sx, sy = spec.start.get("x", 0.0), spec.start.get("y", 0.0)
+    yaw = spec.start.get("yaw", math.atan2(gy - sy, gx - sx))
+    home = tuple(float(x) for x in home_joints(model))
+    q_start = home if spec.start_joints is None else spec.start_joints
+    if len(q_start) != len(home):
+        raise ConfigError(f"start.joints: the {spec.robot} has {len(home)} joints, got "
+                          f"{len(q_start)} angles")  # fmt: skip
+    obstacles = tuple(_standing(ob, i, foot) for i, ob in enumerate(spec.obstacles))
+    keep_out = foot.radius + cfg.clearance_m
+    for i, ob in enumerate(obstacles):
+        if float(obstacle_footprint(ob).distance(np.array([sx, sy]))) < keep_out:
+            raise ConfigError(f"obstacles[{i}]: within {keep_out:.2f} m of the start, where the "
+                              f"robot stands")  # fmt: skip
+    scene = LeggedScene(spec.robot, obstacles, (gx, gy, gz), q_start, seed=spec.seed,
+                        start=(sx, sy, yaw), terrain=terrain)  # fmt: skip
+    check_legged_goal(scene, foot, cfg)
+    return scene
+
+
+def _standing(ob: Obstacle, i: int, foot: Footprint) -> Obstacle:
+    """``ob`` (standing on the floor where its z is NaN), refused where the legged features
+    cannot see it."""
+    if ob.kind not in ("box", "cylinder"):
+        raise ConfigError(f"obstacles[{i}].kind: the legged features see boxes and vertical "
+                          f"cylinders only, not a {ob.kind}")  # fmt: skip
+    half_h = ob.size[2] if ob.kind == "box" else ob.size[1]
+    if math.isnan(ob.pos[2]):
+        ob = replace(ob, pos=(ob.pos[0], ob.pos[1], half_h))
+    if ob.top_z <= foot.base_height:
+        raise ConfigError(
+            f"obstacles[{i}]: its top at {ob.top_z:.3f} m is below the base ({foot.base_height:.3f}"
+            " m), where the ray fan that sees obstacles runs: make it taller"
+        )
+    return ob
 
 
 def legged_scene_from_seed(

@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cache
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import mujoco
 import numpy as np
@@ -61,13 +61,19 @@ from sim.legged.scenes import (
     LeggedScene,
     LeggedSceneConfig,
     compile_legged_scene,
+    legged_scene_for_goal,
     legged_scene_from_seed,
+    legged_scene_from_spec,
+    parse_floor_goal,
     robot_footprint,
 )
 from sim.legged.stand_up import StandUp
 from sim.legged.styles import Style, robot_styles, style_by_name, style_one_hot
 from sim.robot import load_model, robot_info
-from sim.task import Stage, Task, Verdict
+from sim.task import DEFAULT_SCENE_SEED, Stage, Task, Verdict
+
+if TYPE_CHECKING:
+    from sim.scene_file import SceneSpec
 
 FALL_HEIGHT_FRACTION = 0.4
 """... or when the trunk is lower than this fraction of its standing height."""
@@ -607,6 +613,31 @@ class LeggedWalkTask(Task[LeggedObservation, LeggedFeatureConfig, LeggedExpertCo
 
     def scene(self, seed: int, *, start_noise_rad: float = 0.0) -> LeggedScene:
         return legged_scene_from_seed(self.robot, seed, self.scene_config)
+
+    def scene_from_spec(self, spec: SceneSpec) -> LeggedScene:
+        return legged_scene_from_spec(spec, self.scene_config)
+
+    def goal_from_text(self, text: str) -> dict[str, float]:
+        x, y = parse_floor_goal(text)
+        return {"x": x, "y": y}
+
+    def scene_for_goal(
+        self, goal_text: str | None, obstacles: int | None, seed: int | None
+    ) -> LeggedScene:
+        """``--goal X,Y`` on the floor: among the obstacles of the scene of ``seed`` (default:
+        the default scene's), or among ``obstacles`` drawn round the start and the goal."""
+        if goal_text is None:
+            if obstacles is not None:
+                raise ConfigError("--obstacles places obstacles round a goal: it needs --goal X,Y")
+            return self.scene(DEFAULT_SCENE_SEED if seed is None else seed)
+        return legged_scene_for_goal(
+            self.robot,
+            parse_floor_goal(goal_text),
+            obstacles=obstacles,
+            seed=seed,
+            config=self.scene_config,
+            default_seed=DEFAULT_SCENE_SEED,
+        )
 
     def stage(
         self,
