@@ -168,6 +168,10 @@ class DatagenConfig:
         "legged: draw each episode's servo P gain, floor friction and trunk mass (domain "
         "randomisation; the task's ranges, e.g. P gain x0.8-1.2)",
     )
+    scene: str | None = None
+    """A scene file, or a folder of them: the episodes run on these scenes (seed ``seed + k``
+    on file ``k`` modulo their number, in name order; the seeds draw the action noise and
+    dynamics) instead of on the scenes of their seeds."""
 
     def rollout(self) -> RolloutConfig:
         """The episodes' settings (those the task filled in: :meth:`sim.task.Task.resolve`).

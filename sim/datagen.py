@@ -24,8 +24,9 @@ import os
 import time
 from collections.abc import Iterator
 from dataclasses import asdict
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -37,6 +38,10 @@ from sim.aggregation.base import EpisodeOutcome, StrategySettings
 from sim.config import EVAL_SEED_BASE, DatagenConfig
 from sim.registry import task_for
 from sim.task import draw_style
+
+if TYPE_CHECKING:
+    from sim.scene import Scene
+    from sim.task import Task
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +69,7 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     strat = strategy(None if cfg.handover_model is None else cfg.aggregation)
     settings = StrategySettings.of(cfg)
     try:
-        scene = task.scene(seed, start_noise_rad=cfg.start_noise_rad)
+        scene = episode_scene(task, cfg, seed)
         styles = task.style_names(cfg)
         style = draw_style(styles, seed) if styles else None
         stage = task.stage(scene, style=style, styled=bool(styles))
@@ -91,11 +96,39 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     except RobopfnnError as exc:
         return EpisodeOutcome(seed, False, f"error: {exc}", {})
     outcome = strat.outcome(seed, settings, stage, res, policy)
+    if cfg.scene is not None:  # the scene's own seed says nothing of this episode
+        outcome.summary.update(seed=seed, course=cfg.scene)
     if style is not None:
         outcome.summary["style"] = style
     if dynamics is not None:
         outcome.summary["dynamics"] = dynamics
     return outcome
+
+
+def episode_scene(task: Task[Any, Any, Any], cfg: DatagenConfig, seed: int) -> Scene:
+    """The scene of episode ``seed``: the task's scene of that seed, or, with ``cfg.scene``,
+    the user's course (its files in turn)."""
+    if cfg.scene is None:
+        return task.scene(seed, start_noise_rad=cfg.start_noise_rad)
+    course = course_scenes(cfg.scene)
+    return course[(seed - cfg.seed) % len(course)]
+
+
+@cache
+def course_scenes(path: str) -> tuple[Scene, ...]:
+    """The scenes of a scene file or of a folder's ``*.toml`` files, in name order (read once
+    per process).
+
+    Raises:
+        RobopfnnError: no scene file there, or one the task refuses.
+    """
+    from sim.scene_file import load_scene
+
+    p = Path(path)
+    files = sorted(p.glob("*.toml")) if p.is_dir() else [p]
+    if not files:
+        raise ConfigError(f"{p}: the folder holds no scene files (*.toml)")
+    return tuple(load_scene(f)[1] for f in files)
 
 
 def check_handover_model(cfg: DatagenConfig) -> None:
@@ -109,7 +142,7 @@ def check_handover_model(cfg: DatagenConfig) -> None:
         return
     task = task_for(cfg.robot)
     styles = task.style_names(task.resolve(cfg))
-    scene = task.scene(cfg.seed)
+    scene = episode_scene(task, cfg, cfg.seed)
     stage = task.stage(scene, style=styles[0] if styles else None, styled=bool(styles))
     stage.pfnn(Path(cfg.handover_model))
 
@@ -262,6 +295,11 @@ def generate(
         RobopfnnError: no episode succeeded, or the PFNN model cannot drive this task.
     """
     cfg = task_for(cfg.robot).resolve(cfg)
+    if cfg.scene is not None:
+        robots = {sc.robot for sc in course_scenes(cfg.scene)}
+        if robots != {cfg.robot}:
+            raise ConfigError(f"{cfg.scene}: scenes of {', '.join(sorted(robots))}, not of the "
+                              f"{cfg.robot} (--robot)")  # fmt: skip
     check_handover_model(cfg)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

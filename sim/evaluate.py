@@ -27,6 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 from robopfnn.errors import RobopfnnError
+from robopfnn.models import default_model_path
 from sim.config import EvalConfig
 from sim.registry import task_for
 from sim.rollout import run_episode
@@ -213,7 +214,7 @@ def _report(cfg: EvalConfig, rcfg: Any, model_path: Path | None, pf: list[dict[s
             "tolerance_m": rcfg.tolerance_m,
             "control_period_s": rcfg.control_period_s,
         },
-        "model": str(model_path) if model_path else "default",
+        "model": str(model_path or default_model_path(cfg.robot)),
         "pfnn": aggregate(pf),
         "expert": aggregate(ex),
     }

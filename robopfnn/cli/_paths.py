@@ -148,6 +148,28 @@ def in_file() -> Callable[[str], Path]:
     return _argtype(check_input, "input file")
 
 
+def model_file(default_robot: str | None = None) -> Callable[[str], Path]:
+    """argparse type of a PFNN model: a model file, or a robot's name for its shipped model
+    (``default``: ``default_robot``'s; where that is None, the command's robot's, returned as
+    the path ``default`` for the command to resolve)."""
+    from robopfnn.models import default_model_path, shipped_robots
+
+    def parse(text: str) -> Path:
+        if text == "default" and default_robot is None:
+            return Path("default")
+        name = default_robot if text == "default" else text
+        if name in shipped_robots() and not Path(text).exists():
+            return default_model_path(str(name))
+        return check_input(text)
+
+    return _argtype(parse, "model")
+
+
+def chosen_model(path: Path | None) -> Path | None:
+    """The model file a ``--model`` of :func:`model_file` names; None: the task's shipped."""
+    return None if path is None or path == Path("default") else path
+
+
 def in_path() -> Callable[[str], Path]:
     """argparse type of a file or a folder to read."""
     return _argtype(lambda t: check_input(t, folder_ok=True), "input path")

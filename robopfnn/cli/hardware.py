@@ -44,7 +44,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from robopfnn.cli._paths import in_file, out_file
+from robopfnn.cli._paths import chosen_model, in_file, model_file, out_file
 from robopfnn.errors import ConfigError, HardwareError
 from robopfnn.params import add_flags, check_fields, from_args, param
 
@@ -229,7 +229,8 @@ def _register_deploy(sub: Subparsers) -> None:
     add_flags(p, PortFlags)
     p.add_argument("--goal", default=None,
                    help="goal of the PFNN controller: the arm's X,Y,Z, a legged robot's X,Y [m]")
-    p.add_argument("--model", type=in_file(), default=None, help="PFNN model file")
+    p.add_argument("--model", type=model_file(), default=None,
+                   help="PFNN model: a file, or a robot's name (or 'default') for its shipped one")
     p.add_argument("--trajectory", type=in_file(), default=None,
                    help="stream a CSV/npz joint trajectory instead of the controller")
     add_flags(p, SceneFlags)
@@ -685,8 +686,9 @@ def _deploy_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFl
     _require_sim_seam()
     scene = _scene(args.robot, args.goal, flags, args.scene)
     assert scene is not None
-    source = _pfnn_source(args.robot, scene, args.model, args.dry_run)
-    rate = dflags.rate or _model_rate_hz(args.robot, args.model)
+    model = chosen_model(args.model)
+    source = _pfnn_source(args.robot, scene, model, args.dry_run)
+    rate = dflags.rate or _model_rate_hz(args.robot, model)
     what = (f"PFNN to goal {', '.join(f'{v:.3f}' for v in scene.goal)}"
             + (f" (scene seed {flags.scene_seed})" if flags.scene_seed is not None else ""))
     return source, rate, what, scene

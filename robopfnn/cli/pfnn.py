@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from robopfnn.cli._common import layout_lines
-from robopfnn.cli._paths import check_output_dir, in_file, out_dir, out_file
+from robopfnn.cli._paths import check_output_dir, in_file, model_file, out_dir, out_file
 from robopfnn.errors import ConfigError
 from robopfnn.params import check_fields, param
 
@@ -38,6 +38,11 @@ class TrainRunOptions:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``train``, ``ensemble``, ``export`` and ``inspect`` subcommands."""
+    _register_train(sub)
+    _register_model_tools(sub)
+
+
+def _register_train(sub: argparse._SubParsersAction) -> None:
     from robopfnn.params import add_flags
     from robopfnn.pfnn.train_config import TrainConfig
 
@@ -61,6 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_flags(p, TrainConfig)
     p.set_defaults(func=_train)
 
+
+def _register_model_tools(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "ensemble",
         help="average several trained PFNNs into one model file",
@@ -80,7 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Write W0_000.bin ... b2_049.bin, Xmean/Xstd/Ymean/Ystd.bin (raw "
         "little-endian float32, 50 phases) and robopfnn.json into DIR.",
     )
-    p.add_argument("model", type=in_file(), help="model file (.npz)")
+    p.add_argument("model", type=model_file("arm"),
+                   help="model file (.npz), or a robot's name for its shipped model ('default': "
+                   "the arm's)")
     p.add_argument("--format", choices=["pfnn-bin"], required=True, help="output format")
     p.add_argument("dir", type=out_dir(), help="output directory")
     p.set_defaults(func=_export)
@@ -91,7 +100,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Print sizes, feature layouts, robot and joints, and the training summary "
         "of a model file, and run it once with the numpy runtime.",
     )
-    p.add_argument("model", type=in_file(), help="model file (.npz)")
+    p.add_argument("model", type=model_file("arm"),
+                   help="model file (.npz), or a robot's name for its shipped model ('default': "
+                   "the arm's)")
     p.add_argument("--json", action="store_true", help="print the header as JSON")
     p.set_defaults(func=_inspect)
 

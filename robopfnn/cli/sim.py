@@ -14,9 +14,22 @@ import os
 from pathlib import Path
 from typing import Any
 
-from robopfnn.cli._paths import check_output_file, in_file, in_path, out_dir, out_file
+from robopfnn.cli._paths import (
+    check_output_file,
+    chosen_model,
+    in_file,
+    in_path,
+    model_file,
+    out_dir,
+    out_file,
+)
 from robopfnn.errors import ConfigError
 from robopfnn.params import bounded, flag_name
+
+MODEL_HELP = (
+    "PFNN model: a model file, or a robot's name (or 'default') for its shipped model "
+    "[the robot's shipped model]"
+)
 
 ROLLOUT_KEYS = ("reached", "time_s", "final_error_m", "min_clearance_m", "collisions", "seed")
 """Keys every ``rollout --json`` file has (scripts may rely on them)."""
@@ -54,6 +67,13 @@ def _register_datagen(sub: Any) -> None:
         "--append", type=in_file(), help="dataset whose rows are prepended to the output"
     )
     p.add_argument(
+        "--scene",
+        type=in_path(),
+        metavar="FILE_OR_DIR",
+        help="train on your course: every episode runs on this scene file (a folder: its "
+        "*.toml files in turn), the seeds drawing only the noise",
+    )
+    p.add_argument(
         "--append-stride",
         type=bounded(int, ge=1, le=1000),
         default=1,
@@ -78,7 +98,7 @@ def _register_rollout(sub: Any) -> None:
         "line; --json writes the summary (keys: " + ", ".join(ROLLOUT_KEYS) + ", ...).",
     )
     add_scene_flags(r)
-    r.add_argument("--model", type=in_file(), help="PFNN model file (default: the shipped model)")
+    r.add_argument("--model", type=model_file(), help=MODEL_HELP)
     r.add_argument("--expert", action="store_true", help="drive with the expert instead")
     r.add_argument(
         "--style",
@@ -114,7 +134,7 @@ def _register_evaluate(sub: Any) -> None:
         help="PFNN vs expert on held-out scenes: Markdown + JSON report and a plot",
     )
     add_flags(e, EvalConfig)
-    e.add_argument("--model", type=in_file(), help="PFNN model file (default: the shipped model)")
+    e.add_argument("--model", type=model_file(), help=MODEL_HELP)
     e.add_argument(
         "--scene",
         type=in_path(),
@@ -146,6 +166,7 @@ def _datagen(args: argparse.Namespace) -> int:
         DatagenConfig,
         args,
         handover_model=None if args.handover_model is None else str(args.handover_model),
+        scene=None if args.scene is None else str(args.scene),
         **{name: from_args(cls, args, **fixed) for name, (cls, fixed) in own.items()},
     )
     cfg = task.resolve(cfg)  # the task's defaults and checks, before any episode
@@ -187,11 +208,13 @@ def _check_model_file(path: Path, robot: str) -> None:
 def _rollout(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from robopfnn.cli._scene import resolve_scene
+    from robopfnn.models import default_model_path
     from sim.render import VideoRecorder
     from sim.rollout import run_episode
 
     task, scene, label = resolve_scene(args.robot, args.scene, args.goal, args.obstacles,
                                        args.seed)  # fmt: skip
+    args.model = chosen_model(args.model)
     if args.model is not None and not args.expert:
         _check_model_file(args.model, task.robot)
     task.check_style(args.style)
@@ -221,7 +244,7 @@ def _rollout(args: argparse.Namespace) -> int:
         obstacles=len(scene.obstacles),
         controller="expert" if args.expert else "pfnn",
         mode=args.mode,
-        model=None if args.expert else str(args.model or "default"),
+        model=None if args.expert else str(args.model or default_model_path(task.robot)),
     )
     if args.style is not None:
         summary["style"] = args.style
@@ -249,6 +272,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from sim.evaluate import EvalConfig, evaluate
     from sim.registry import task_for
 
+    args.model = chosen_model(args.model)
     scenes = None if args.scene is None else _scene_set(args.scene, args.robot)
     robot = args.robot if scenes is None else scenes[0][1].robot
     cfg = task_for(robot).resolve(from_args(EvalConfig, args, robot=robot))

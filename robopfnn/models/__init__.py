@@ -16,3 +16,9 @@ def default_model_path(robot: str) -> Path:
             f"no default PFNN model is shipped for robot {robot!r} (looked for {path})"
         )
     return path
+
+
+def shipped_robots() -> tuple[str, ...]:
+    """The robots a default model is shipped for."""
+    folder = Path(str(resources.files(__name__)))
+    return tuple(sorted(p.name[: -len("_default.npz")] for p in folder.glob("*_default.npz")))
