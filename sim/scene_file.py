@@ -359,8 +359,8 @@ def load_scene(path: str | Path, robot: str | None = None) -> tuple[Task[Any, An
     spec = read_scene_file(path)
     if robot is not None and robot != spec.robot:
         raise spec.error(f"a scene of the {spec.robot}, not of the {robot} (--robot)")
-    task = task_for(spec.robot)
     try:
+        task = task_for(spec.robot)
         return task, task.scene_from_spec(spec)
     except ConfigError as exc:
         text = str(exc)

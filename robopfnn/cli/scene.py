@@ -49,7 +49,7 @@ def _scene(args: argparse.Namespace) -> int:
     if args.output is not None:
         wrote.append(str(write_scene_file(scene, args.output, name=args.name, notes=args.notes)))
     if args.png is not None:
-        wrote.append(str(_picture(task, scene, args.png, args.name or label)))
+        wrote.append(str(_picture(task, scene, args.png, args.name or label.split(" (")[0])))
     print(f"scene: {task.robot}, {len(scene.obstacles)} obstacles, goal "
           f"{', '.join(f'{v:g}' for v in scene.goal)} ({label}) -> {', '.join(wrote)}")  # fmt: skip
     return 0

@@ -162,11 +162,17 @@ def _joints(
 
 def _start_clear(model: mujoco.MjModel, q_start: tuple[float, ...]) -> None:
     """Refuse obstacles that touch the arm at its start pose."""
-    from sim.env import GeomClasses, count_contacts
+    from sim.env import GeomClasses
 
     data = mujoco.MjData(model)
     adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
     data.qpos[adr] = q_start
     mujoco.mj_forward(model, data)
-    if count_contacts(data, GeomClasses(model)).obstacle:
-        raise ConfigError("obstacles: one touches the arm at its start pose")
+    classes = GeomClasses(model)
+    for c in data.contact[: data.ncon]:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        for mine, other in ((g1, g2), (g2, g1)):
+            if c.dist <= 0 and classes.is_robot[mine] and classes.is_obstacle[other]:
+                name = model.geom(other).name.removeprefix("obstacle")
+                raise ConfigError(f"obstacles[{name}]: touches the arm at its start pose "
+                                  f"({model.body(model.geom_bodyid[mine]).name})")  # fmt: skip

@@ -76,8 +76,12 @@ def test_a_drawn_scene_comes_back_from_its_file_equal(robot: str, tmp_path: Path
     assert type(back) is type(scene)
     assert task2.name == task.name and task2.robot == robot
     spec = read_scene_file(p)
-    assert (spec.robot, spec.name, spec.notes, spec.seed) == (robot, "drawn", "a test",
-                                                              SEEDS[robot])  # fmt: skip
+    assert (spec.robot, spec.name, spec.notes, spec.seed) == (
+        robot,
+        "drawn",
+        "a test",
+        SEEDS[robot],
+    )
 
 
 @pytest.mark.parametrize("robot", ["arm", "quadruped"])
@@ -151,20 +155,23 @@ def test_a_hand_written_quadruped_file_gets_its_defaults(tmp_path: Path) -> None
 
 
 def test_a_hand_written_arm_goal_gets_a_witness_posture(tmp_path: Path) -> None:
-    p = _write(tmp_path / "arm.toml", """robot = "arm"
+    p = _write(
+        tmp_path / "arm.toml",
+        """robot = "arm"
 
 [goal]
-x = 0.3
+x = 0.2
 y = 0.1
-z = 0.3
+z = 0.25
 
 [[obstacles]]
 kind = "sphere"
 pos = [-0.25, 0.2, 0.15]
 size = [0.04]
-""")
+""",
+    )
     _, scene = load_scene(p)
-    assert scene.goal == (0.3, 0.1, 0.3)
+    assert scene.goal == (0.2, 0.1, 0.25)
     assert scene.q_start == _home("arm")
     assert scene.obstacles == (Obstacle("sphere", (-0.25, 0.2, 0.15), (0.04, 0.0, 0.0)),)
     assert len(scene.q_goal) == 7 and all(math.isfinite(q) for q in scene.q_goal)
@@ -173,39 +180,75 @@ size = [0.04]
     data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]] = scene.q_goal
     mujoco.mj_kinematics(model, data)
     ee = data.site(robotlib.EE_SITE).xpos
-    assert np.linalg.norm(ee - np.array([0.3, 0.1, 0.3])) <= 0.005
+    assert np.linalg.norm(ee - np.array([0.2, 0.1, 0.25])) <= 0.005
 
 
 # --- 3. refusals, each naming the file and the key ------------------------------------------
 
-ARM_GOAL = "[goal]\nx = 0.3\ny = 0.1\nz = 0.3\n"
+ARM_GOAL = "[goal]\nx = 0.2\ny = 0.1\nz = 0.25\n"
 QUAD_GOAL = "[goal]\nx = 2.0\ny = 0.5\n"
 
 
 @pytest.mark.parametrize(
     ("text", "key", "what"),
     [
-        ('robot = "arm"\ncolour = "red"\n' + ARM_GOAL, "colour", "unknown key (known: floor, "
-         "format, goal, name, notes, obstacles, robot, seed, start, version)"),
-        ('robot = "arm"\n' + ARM_GOAL + "w = 1.0\n", "goal.w",
-         "unknown key (known: joints, x, y, z)"),
-        ('robot = "arm"\n' + ARM_GOAL + '[[obstacles]]\nkind = "box"\npos = [0.1, 0.2, 0.3]\n'
-         'size = [0.1, 0.1, 0.1]\ncolour = "red"\n', "obstacles[0].colour",
-         "unknown key (known: kind, pos, size, yaw)"),
-        ('robot = "quadruped"\n[goal]\nx = "two"\ny = 0.5\n', "goal.x",
-         "must be a finite number, got 'two'"),
-        ('robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "box"\npos = [1.0, 0.0]\n'
-         "size = [0.2, 0.2]\n", "obstacles[0].size", "must hold 3 numbers, got 2"),
-        ('robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "box"\npos = [1.0, 0.0]\n'
-         "size = [0.2, -0.1, 0.3]\n", "obstacles[0].size", "must be positive, got [0.2, -0.1, 0.3]"),
-        ('robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "cylinder"\n'
-         "pos = [1.0, 0.0]\nsize = [0.1, 0.3]\nyaw = 0.5\n", "obstacles[0].yaw",
-         "turns boxes only; a cylinder is round"),
-        ('robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "cone"\npos = [1.0, 0.0]\n'
-         "size = [0.1, 0.3]\n", "obstacles[0].kind", "must be box, cylinder or sphere, got 'cone'"),
+        (
+            'robot = "arm"\ncolour = "red"\n' + ARM_GOAL,
+            "colour",
+            "unknown key (known: floor, "
+            "format, goal, name, notes, obstacles, robot, seed, start, version)",
+        ),
+        (
+            'robot = "arm"\n' + ARM_GOAL + "w = 1.0\n",
+            "goal.w",
+            "unknown key (known: joints, x, y, z)",
+        ),
+        (
+            'robot = "arm"\n' + ARM_GOAL + '[[obstacles]]\nkind = "box"\npos = [0.1, 0.2, 0.3]\n'
+            'size = [0.1, 0.1, 0.1]\ncolour = "red"\n',
+            "obstacles[0].colour",
+            "unknown key (known: kind, pos, size, yaw)",
+        ),
+        (
+            'robot = "quadruped"\n[goal]\nx = "two"\ny = 0.5\n',
+            "goal.x",
+            "must be a finite number, got 'two'",
+        ),
+        (
+            'robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "box"\npos = [1.0, 0.0]\n'
+            "size = [0.2, 0.2]\n",
+            "obstacles[0].size",
+            "must hold 3 numbers, got 2",
+        ),
+        (
+            'robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "box"\npos = [1.0, 0.0]\n'
+            "size = [0.2, -0.1, 0.3]\n",
+            "obstacles[0].size",
+            "must be positive, got [0.2, -0.1, 0.3]",
+        ),
+        (
+            'robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "cylinder"\n'
+            "pos = [1.0, 0.0]\nsize = [0.1, 0.3]\nyaw = 0.5\n",
+            "obstacles[0].yaw",
+            "turns boxes only; a cylinder is round",
+        ),
+        (
+            'robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "cone"\npos = [1.0, 0.0]\n'
+            "size = [0.1, 0.3]\n",
+            "obstacles[0].kind",
+            "must be box, cylinder or sphere, got 'cone'",
+        ),
     ],
-    ids=["top-key", "goal-key", "obstacle-key", "type", "size-length", "negative-size",
-         "yaw-on-cylinder", "kind"],  # fmt: skip
+    ids=[
+        "top-key",
+        "goal-key",
+        "obstacle-key",
+        "type",
+        "size-length",
+        "negative-size",
+        "yaw-on-cylinder",
+        "kind",
+    ],
 )
 def test_a_malformed_file_is_refused_naming_file_and_key(
     text: str, key: str, what: str, tmp_path: Path
@@ -220,12 +263,15 @@ def test_a_malformed_file_is_refused_naming_file_and_key(
 def test_wrong_format_version_or_toml_is_a_file_format_error(tmp_path: Path) -> None:
     p = tmp_path / "f.toml"
     p.write_text('format = "robopfnn-course"\nversion = 1\nrobot = "arm"\n' + ARM_GOAL)
-    with pytest.raises(FileFormatError, match="^" + re.escape(
-            f"{p}: format must be 'robopfnn-scene', got 'robopfnn-course'")):  # fmt: skip
+    with pytest.raises(
+        FileFormatError,
+        match="^" + re.escape(f"{p}: format must be 'robopfnn-scene', got 'robopfnn-course'"),
+    ):
         load_scene(p)
     p.write_text('format = "robopfnn-scene"\nversion = 2\nrobot = "arm"\n' + ARM_GOAL)
-    with pytest.raises(FileFormatError, match="^" + re.escape(
-            f"{p}: scene file version 2; this robopfnn reads 1")):  # fmt: skip
+    with pytest.raises(
+        FileFormatError, match="^" + re.escape(f"{p}: scene file version 2; this robopfnn reads 1")
+    ):
         load_scene(p)
     p.write_text(HEADER + 'robot = "arm"\n[goal\nx = 0.3\n')
     with pytest.raises(FileFormatError, match="^" + re.escape(f"{p}: not a TOML scene file: ")):
@@ -235,17 +281,25 @@ def test_wrong_format_version_or_toml_is_a_file_format_error(tmp_path: Path) -> 
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ('[[obstacles]]\nkind = "box"\npos = [0.2, 0.1]\nsize = [0.1, 0.1, 0.3]\n',
-         f"obstacles[0]: within {QUADRUPED_KEEP_OUT} m of the start, where the robot stands"),
-        ('[[obstacles]]\nkind = "box"\npos = [2.0, 0.5]\nsize = [0.3, 0.3, 0.3]\n',
-         "goal 2,0.5 is inside obstacle 0 (box at 2,0.5): the robot needs "
-         f"{QUADRUPED_KEEP_OUT} m round it"),
-        ('[[obstacles]]\nkind = "box"\npos = [1.0, -0.5]\nsize = [0.1, 0.1, 0.025]\n',
-         "obstacles[0]: its top at 0.050 m is below the base (0.152 m), where the ray fan that "
-         "sees obstacles runs: make it taller"),
-        ('[[obstacles]]\nkind = "sphere"\npos = [1.0, -0.5, 0.3]\nsize = [0.2]\n',
-         "obstacles[0].kind: the legged features see boxes and vertical cylinders only, not a "
-         "sphere"),
+        (
+            '[[obstacles]]\nkind = "box"\npos = [0.2, 0.1]\nsize = [0.1, 0.1, 0.3]\n',
+            f"obstacles[0]: within {QUADRUPED_KEEP_OUT} m of the start, where the robot stands",
+        ),
+        (
+            '[[obstacles]]\nkind = "box"\npos = [2.0, 0.5]\nsize = [0.3, 0.3, 0.3]\n',
+            "goal 2,0.5 is inside obstacle 0 (box at 2,0.5): the robot needs "
+            f"{QUADRUPED_KEEP_OUT} m round it",
+        ),
+        (
+            '[[obstacles]]\nkind = "box"\npos = [1.0, -0.5]\nsize = [0.1, 0.1, 0.025]\n',
+            "obstacles[0]: its top at 0.050 m is below the base (0.152 m), where the ray fan that "
+            "sees obstacles runs: make it taller",
+        ),
+        (
+            '[[obstacles]]\nkind = "sphere"\npos = [1.0, -0.5, 0.3]\nsize = [0.2]\n',
+            "obstacles[0].kind: the legged features see boxes and vertical cylinders only, not a "
+            "sphere",
+        ),
     ],
     ids=["overlaps-start", "goal-inside", "too-low", "sphere"],
 )
@@ -261,8 +315,10 @@ def test_a_legged_file_the_robot_cannot_run_is_refused(
     ("text", "message"),
     [
         ("[goal]\nx = 2\ny = 0\nz = 0.2\n", "goal: (2.0, 0.0, 0.2) is out of the arm's reach"),
-        (ARM_GOAL + '[[obstacles]]\nkind = "sphere"\npos = [0.3, 0.1, 0.3]\nsize = [0.05]\n',
-         "goal: (0.3, 0.1, 0.3) is inside obstacles[0]"),
+        (
+            ARM_GOAL + '[[obstacles]]\nkind = "sphere"\npos = [0.2, 0.1, 0.25]\nsize = [0.05]\n',
+            "goal: (0.2, 0.1, 0.25) is inside obstacles[0]",
+        ),
     ],
     ids=["out-of-reach", "inside-obstacle"],
 )
@@ -276,9 +332,17 @@ def test_an_arm_file_with_a_goal_it_cannot_have_is_refused(
 
 def test_a_file_of_another_robot_is_refused(tmp_path: Path) -> None:
     p = _write(tmp_path / "q.toml", QUADRUPED_TOML)
-    with pytest.raises(ConfigError, match="^" + re.escape(
-            f"{p}: a scene of the quadruped, not of the biped (--robot)") + "$"):  # fmt: skip
+    with pytest.raises(
+        ConfigError,
+        match="^" + re.escape(f"{p}: a scene of the quadruped, not of the biped (--robot)") + "$",
+    ):
         load_scene(p, robot="biped")
+
+
+def test_a_file_of_an_unknown_robot_is_refused_naming_the_file(tmp_path: Path) -> None:
+    p = _write(tmp_path / "dog.toml", 'robot = "dog"\n' + QUAD_GOAL)
+    with pytest.raises(ConfigError, match="^" + re.escape(f"{p}: ") + ".*'dog'"):
+        load_scene(p)
 
 
 # --- 4. an MJCF course is the scene of the same TOML -----------------------------------------
@@ -320,8 +384,9 @@ def test_an_mjcf_course_reads_into_the_scene_of_the_same_toml(tmp_path: Path) ->
     task, from_xml, label = resolve_scene("quadruped", xml, "2,0.5", None, None)
     assert task.robot == "quadruped"
     assert label == f"MJCF course {xml} (--scene {xml} --goal=2,0.5)"
-    _, from_toml, _ = resolve_scene(None, _write(tmp_path / "course.toml", COURSE_TOML), None,
-                                    None, None)  # fmt: skip
+    _, from_toml, _ = resolve_scene(
+        None, _write(tmp_path / "course.toml", COURSE_TOML), None, None, None
+    )
     assert from_xml.goal == from_toml.goal == (2.0, 0.5, 0.0)
     assert from_xml.start == from_toml.start == (0.0, 0.0, math.atan2(0.5, 2.0))
     assert from_xml.q_start == from_toml.q_start
@@ -336,11 +401,19 @@ def test_an_mjcf_course_reads_into_the_scene_of_the_same_toml(tmp_path: Path) ->
 
 def test_an_mjcf_course_is_checked_like_a_scene_file(tmp_path: Path) -> None:
     xml = tmp_path / "balls.xml"
-    xml.write_text('<mujoco><worldbody><geom type="plane" size="5 5 0.1"/>'
-                   '<geom type="sphere" pos="1 -0.5 0.3" size="0.2"/></worldbody></mujoco>')  # fmt: skip
-    with pytest.raises(ConfigError, match="^" + re.escape(
+    xml.write_text(
+        '<mujoco><worldbody><geom type="plane" size="5 5 0.1"/>'
+        '<geom type="sphere" pos="1 -0.5 0.3" size="0.2"/></worldbody></mujoco>'
+    )
+    with pytest.raises(
+        ConfigError,
+        match="^"
+        + re.escape(
             f"{xml}: obstacles[0].kind: the legged features see boxes and vertical cylinders "
-            "only, not a sphere") + "$"):  # fmt: skip
+            "only, not a sphere"
+        )
+        + "$",
+    ):
         resolve_scene("quadruped", xml, "2,0.5", None, None)
 
 
@@ -374,11 +447,17 @@ def _quad_default_obstacle() -> Obstacle:
 @pytest.mark.parametrize(
     ("goal", "message"),
     [
-        ("0.05,0", "goal 0.05,0 is 0.05 m from the start: nearer than the robot's footprint "
-         f"({QUADRUPED_KEEP_OUT} m)"),
+        (
+            "0.05,0",
+            "goal 0.05,0 is 0.05 m from the start: nearer than the robot's footprint "
+            f"({QUADRUPED_KEEP_OUT} m)",
+        ),
         ("30,0", "goal 30,0 is 30.0 m from the start: out of range (at most 10 m)"),
-        ("1,2,3", "goal '1,2,3': a heading at the goal is not judged by the walk (its verdict "
-         "is the base's position); give X,Y"),
+        (
+            "1,2,3",
+            "goal '1,2,3': a heading at the goal is not judged by the walk (its verdict "
+            "is the base's position); give X,Y",
+        ),
         ("abc", "malformed goal 'abc': expected two finite numbers X,Y in metres"),
     ],
     ids=["too-near", "too-far", "heading", "malformed"],
@@ -391,15 +470,25 @@ def test_a_legged_goal_of_yours_is_refused(goal: str, message: str) -> None:
 def test_a_legged_goal_inside_a_default_obstacle_is_refused() -> None:
     ob = _quad_default_obstacle()
     x, y = ob.pos[0], ob.pos[1]
-    with pytest.raises(ConfigError, match="^" + re.escape(
+    with pytest.raises(
+        ConfigError,
+        match="^"
+        + re.escape(
             f"goal {x:g},{y:g} is inside obstacle 0 ({ob.kind} at {x:g},{y:g}): the robot needs "
-            f"{QUADRUPED_KEEP_OUT} m round it") + "$"):  # fmt: skip
+            f"{QUADRUPED_KEEP_OUT} m round it"
+        )
+        + "$",
+    ):
         task_for("quadruped").scene_for_goal(f"{x},{y}", None, None)
 
 
 def test_legged_obstacles_need_a_goal() -> None:
-    with pytest.raises(ConfigError, match="^" + re.escape(
-            "--obstacles places obstacles round a goal: it needs --goal X,Y") + "$"):  # fmt: skip
+    with pytest.raises(
+        ConfigError,
+        match="^"
+        + re.escape("--obstacles places obstacles round a goal: it needs --goal X,Y")
+        + "$",
+    ):
         task_for("quadruped").scene_for_goal(None, 3, None)
 
 
@@ -420,15 +509,27 @@ def test_cli_scene_flags_that_do_not_go_together(
     _fails(["scene", "--robot", "quadruped"], capsys, "give -o FILE.toml, --png FILE.png or both")
     assert not list(tmp_path.iterdir())
     _write(tmp_path / "c.toml", QUADRUPED_TOML)
-    _fails(["rollout", "--scene", "c.toml", "--goal=1,1"], capsys,
-           "c.toml holds its goal: --goal goes with an MJCF course")  # fmt: skip
-    _fails(["rollout", "--scene", "c.toml", "--seed", "3"], capsys,
-           "--scene gives the obstacles: --obstacles and --seed go without it")  # fmt: skip
+    _fails(
+        ["rollout", "--scene", "c.toml", "--goal=1,1"],
+        capsys,
+        "c.toml holds its goal: --goal goes with an MJCF course",
+    )
+    _fails(
+        ["rollout", "--scene", "c.toml", "--seed", "3"],
+        capsys,
+        "--scene gives the obstacles: --obstacles and --seed go without it",
+    )
     (tmp_path / "course.xml").write_text(COURSE_XML)
-    _fails(["rollout", "--scene", "course.xml"], capsys,
-           "course.xml is an MJCF course, obstacles only: give its --goal too")  # fmt: skip
-    _fails(["rollout", "--robot", "biped", "--scene", "c.toml"], capsys,
-           "c.toml: a scene of the quadruped, not of the biped (--robot)")  # fmt: skip
+    _fails(
+        ["rollout", "--scene", "course.xml"],
+        capsys,
+        "course.xml is an MJCF course, obstacles only: give its --goal too",
+    )
+    _fails(
+        ["rollout", "--robot", "biped", "--scene", "c.toml"],
+        capsys,
+        "c.toml: a scene of the quadruped, not of the biped (--robot)",
+    )
 
 
 def test_cli_evaluate_on_a_folder_of_scene_files(
@@ -436,8 +537,23 @@ def test_cli_evaluate_on_a_folder_of_scene_files(
 ) -> None:
     monkeypatch.chdir(tmp_path)
     for name, goal, seed in (("a", "1.5,0.3", 1), ("b", "1.2,-0.6", 2)):
-        assert main(["scene", "--robot", "quadruped", f"--goal={goal}", "--obstacles", "1",
-                     "--seed", str(seed), "-o", f"mine/{name}.toml"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "scene",
+                    "--robot",
+                    "quadruped",
+                    f"--goal={goal}",
+                    "--obstacles",
+                    "1",
+                    "--seed",
+                    str(seed),
+                    "-o",
+                    f"mine/{name}.toml",
+                ]
+            )
+            == 0
+        )
     (tmp_path / "mine" / "notes.txt").write_text("not a scene")
     assert main(["evaluate", "--scene", "mine", "-o", "out"]) == 0
     assert "on 2 scenes of yours" in capsys.readouterr().out
