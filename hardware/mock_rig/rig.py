@@ -98,6 +98,12 @@ class MockRig:
         ids = [s.id for s in servos]
         if len(set(ids + [d.id for d in devices])) != len(ids) + len(devices):
             raise ConfigError(f"mock rig device ids repeat: {ids + [d.id for d in devices]}")
+        for fault in self.config.faults:
+            if fault.servo_id is not None and fault.servo_id not in ids:
+                raise ConfigError(
+                    f"fault {fault.kind.value} names servo {fault.servo_id}, which the rig does "
+                    f"not have (its servos: {', '.join(map(str, sorted(ids)))})"
+                )
         now = time.monotonic()
         code = BAUD_CODE_OF[self.config.baudrate]
         self._servos = [VirtualServo(s, code, self.config.time_constant_s, now) for s in servos]

@@ -640,15 +640,24 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
                          if k != "func"}
     lg = load_log(args.log)
     verdict = None
-    if scene is not None:
+    # a legged dry run holds the base at the start: the stream, its limits and targets are
+    # what it checks, not a walk it cannot make
+    to_goal = scene is not None and not (args.dry_run and _floating(args.robot))
+    if to_goal:
+        assert scene is not None
         verdict = _deploy_verdict(scene, source, lg, last, summary)
+    elif scene is not None:
+        summary["checked"] = "stream, limits and targets (the base held at the start: no walk)"
     json_path = args.log.with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
     png_path = args.log.with_suffix(".png")
     plot_log(lg, png_path)
-    _print_deploy(summary, verdict, result.ticks, what, scene is not None)
+    _print_deploy(summary, verdict, result.ticks, what, to_goal)
+    if "checked" in summary:
+        print(f"deploy: dry run of a legged robot, {result.ticks} ticks streamed "
+              f"({result.reason.value}); checked: {summary['checked']}")  # fmt: skip
     print(f"log {args.log}, plot {png_path}, summary {json_path}")
-    if scene is not None:  # the controller must reach the goal; --max-seconds is a miss
+    if to_goal:  # the controller must reach the goal; --max-seconds is a miss
         ok = result.reason is StopReason.DONE and verdict is not None and verdict["success"]
         return 0 if ok else 1
     return 0 if result.reason.ok else 1

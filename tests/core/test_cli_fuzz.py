@@ -173,6 +173,7 @@ BASE: dict[str, list[str]] = {
     "rollout": ["rollout", "--max-time", "0.05", "--obstacles", "1", "--seed", "0"],
     "datagen": ["datagen", "--episodes", "1", "--workers", "1", "-o", "gen"],
     "evaluate": ["evaluate", "--episodes", "1", "-o", "eval"],
+    "scene": ["scene", "--robot", "arm", "--seed", "0", "-o", "c.toml"],
     "scan": ["scan", "--port", "loop://"],
     "calibrate": ["calibrate", "--robot", "arm", "--port", "loop://", "--yes", "--out", "s.toml"],
     "mock-rig": ["mock-rig", "--robot", "arm"],
@@ -232,8 +233,12 @@ FLAGS: dict[str, dict[str, Num | PathArg]] = {
     "stand": {"-o": PathArg("out_file", ".png"), "--seconds": Num(0, 600, lo_open=True)},
     "rollout": {
         "--model": PathArg("in_file"), "--json": PathArg("out_file", ".json"),
-        "--video": PathArg("out_file", ".mp4"), "--seed": SEED,
+        "--video": PathArg("out_file", ".mp4"), "--seed": SEED, "--scene": PathArg("in_file"),
         "--obstacles": Num(0, 64, integer=True), "--max-time": Num(0, BIG, lo_open=True),
+    },
+    "scene": {
+        "-o": PathArg("out_file", ".toml"), "--png": PathArg("out_file", ".png"),
+        "--scene": PathArg("in_file"), "--seed": SEED, "--obstacles": Num(0, 64, integer=True),
     },
     "datagen": {
         "-o": PathArg("out_dir"), "--append": PathArg("in_file"),
@@ -245,6 +250,7 @@ FLAGS: dict[str, dict[str, Num | PathArg]] = {
     "evaluate": {
         "-o": PathArg("out_dir"), "--json": PathArg("out_file", ".json"),
         "--model": PathArg("in_file"), "--seed": SEED, "--episodes": Num(1, BIG, integer=True),
+        "--scene": PathArg("in_path"),
     },
     "scan": {"--baud": Num(9600, 4_500_000, integer=True), "--latency-ms": Num(0, 1000)},
     "calibrate": {

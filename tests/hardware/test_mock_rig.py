@@ -208,3 +208,14 @@ def test_feed_answers_synchronously() -> None:
         assert rig.feed(p.sync_write_packet(116, 4, {3: (1300).to_bytes(4, "little")})) == []
     finally:
         rig.close()
+
+
+def test_a_fault_on_a_servo_the_rig_lacks_is_refused() -> None:
+    from hardware.mock_rig import Fault, MockRig, MockRigConfig, MockServoSpec
+    from robopfnn.errors import ConfigError
+
+    cfg = MockRigConfig(faults=(Fault.parse("silent:99@5"),))
+    with pytest.raises(ConfigError, match=r"fault silent names servo 99, which the rig does not "
+                       r"have \(its servos: 1, 2\)"):  # fmt: skip
+        MockRig([MockServoSpec(1, "XL430-W250", 2048.0), MockServoSpec(2, "XL430-W250", 2048.0)],
+                cfg)  # fmt: skip

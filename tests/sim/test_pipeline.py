@@ -153,7 +153,7 @@ def test_shipped_default_model_drives_the_default_scene(tmp_path: Path) -> None:
     out = tmp_path / "d.json"
     rc = main(["rollout", "--max-time", "0.8", "--json", str(out)])
     summary = json.loads(out.read_text())
-    assert summary["model"] == "default" and summary["controller"] == "pfnn"
+    assert summary["model"] == str(path) and summary["controller"] == "pfnn"
     assert rc in (0, 1) and summary["steps"] == 20
     assert summary["collisions"] == 0
     # the end effector moved toward the goal

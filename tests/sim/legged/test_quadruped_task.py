@@ -108,9 +108,12 @@ def test_deploy_dry_run_streams_the_quadruped_pfnn_through_the_bridge(tmp_path: 
     log = tmp_path / "deploy.csv"
     rc = main(["deploy", "--robot", "quadruped", "--dry-run", "--scene-seed", "1000003",
                "--max-seconds", "0.3", "--log", str(log)])  # fmt: skip
-    assert rc in (0, 1)
+    # a dry run holds the base at the start: it judges the stream, not a walk it cannot make
+    assert rc == 0
     summary = json.loads(log.with_suffix(".json").read_text())
     assert summary["ticks"] == 15 and summary["torque_off_failed"] == []
+    assert summary["reason"] == "max_ticks" and "no walk" in summary["checked"]
+    assert "goal_verdict" not in summary
     # a real rig needs a base-state driver, which is refused before any port opens
     rc = main(["deploy", "--robot", "quadruped", "--port", "/dev/null", "--scene-seed",
                "1000003", "--log", str(tmp_path / "real.csv")])  # fmt: skip
