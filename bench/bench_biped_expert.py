@@ -4,8 +4,8 @@ For each commanded forward speed (0.04..0.12 m/s, no turn) and each commanded tu
 (+-0.15 and +-0.3 rad/s at 0.1 m/s, +-0.3 rad/s in place) the expert walks the biped for
 ``--seconds`` (60 by default) of simulated physics from ``home``; the figures of each run are
 those of ``expert_walk.walk`` (beside this script). ``fell``: torso up-axis z < 0.85, torso
-below 40 % of its standing height, or any geom but the two feet on the floor (the fall rule of
-issue 20).
+below 40 % of its standing height, or any geom but the two feet on the floor (the biped
+task's fall rule).
 
 ``--pushes`` adds a push sweep instead: walking at 0.1 m/s, the torso gets a horizontal impulse
 (forward, back, left, right; 0.3..0.8 N s) at one of four times a quarter step apart, and the

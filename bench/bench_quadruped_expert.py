@@ -4,7 +4,7 @@ For each commanded forward speed (0.05..0.25 m/s, no turn) and each commanded tu
 (-1..1 rad/s, in place and at 0.1 m/s) the expert walks the quadruped for ``--seconds`` (60 by
 default) of simulated physics from ``home``; the figures of each run are those of
 ``expert_walk.walk`` (beside this script). ``fell``: trunk up-axis z < 0.5, trunk below 40 %
-of its standing height, or a trunk or thigh geom on the floor (the fall rule of issue 19).
+of its standing height, or a trunk or thigh geom on the floor (the quadruped task's fall rule).
 
 Run: ``python bench/bench_quadruped_expert.py [--seconds 60] [--period 0.01] [--gait trot]
 [--json out.json]``; ``--set name=value`` overrides a field of QuadrupedExpertConfig.

@@ -148,7 +148,7 @@ WALKERS: dict[str, Walker] = {
     # the biped's OP3-style walk was tuned at 125 Hz and walks as well at 50 Hz (speed within
     # 1.1 %, turns 0.27 of 0.3 rad/s, no fall; bench_biped_expert --period 0.02): 50 Hz gives
     # the PFNN 30 steps per 0.6 s cycle at 40 % of the 125 Hz cost
-    # scenes per issue 20: the goal 1.5-3 m away among 3-5 obstacles
+    # the biped's own scenes: the goal 1.5-3 m away among 3-5 obstacles
     "biped": Walker(
         BipedExpert,
         BipedExpertConfig,

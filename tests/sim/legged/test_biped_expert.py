@@ -125,7 +125,7 @@ def _walk(model: mujoco.MjModel, vx: float, wz: float, seconds: float = 10.0) ->
         env.step(ex.step(measure(model, data, "torso")))
         yaw = quat_to_rpy(data.qpos[3:7])[2]
         touch = np.zeros(2, dtype=bool)
-        other = False  # a body but the feet on the floor: issue 20's fall rule
+        other = False  # a body but the feet on the floor: the biped's fall rule
         for c in data.contact[: data.ncon]:
             pair = {int(c.geom1), int(c.geom2)}
             if floor in pair:

@@ -101,7 +101,7 @@ def test_the_shipped_pfnn_rollout_is_deterministic() -> None:
 
 
 def test_held_out_scenes_follow_the_bipeds_own_distribution() -> None:
-    """Issue 20's scenes: the goal 1.5-3 m from the start among 3-5 obstacles (the
+    """The biped's own scenes: the goal 1.5-3 m from the start among 3-5 obstacles (the
     quadruped's: 2-4 m among 3-6), each with a route."""
     for robot, (dlo, dhi), (nlo, nhi) in (("biped", (1.5, 3.0), (3, 5)),
                                           ("quadruped", (2.0, 4.0), (3, 6))):

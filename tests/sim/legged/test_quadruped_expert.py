@@ -221,7 +221,7 @@ def test_an_unreachable_foot_stays_at_its_height(model: mujoco.MjModel) -> None:
 
 
 def test_feedback_closes_the_open_loop_shortfall(model: mujoco.MjModel) -> None:
-    # Without feedback the trot falls short of the command (issue 19's probe: 15-30 %).
+    # Without feedback the trot falls short of the command (measured without it: 15-30 %).
     open_loop = QuadrupedExpertConfig(vel_kp=0.0, vel_ki=0.0)
     w = _walk(model, 0.2, 0.0, seconds=6.0, cfg=open_loop)
     assert not w.fell
