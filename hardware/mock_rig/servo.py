@@ -466,7 +466,10 @@ class VirtualServo:
     def clear_multi_turn(self) -> int:
         """Clear (0x10, option 0x01): Present Position back into one turn, 0..4095, keeping
         the angle within the turn; Goal Position moves by the same whole turns, so the servo
-        stays where it is. Result Fail while the servo moves (e-manual, Protocol 2.0: Clear)."""
+        stays where it is. Result Fail while the servo moves (e-manual, Protocol 2.0: Clear),
+        judged by the live Moving flag (Present Velocity against Moving Threshold now, not
+        as it was at the last read)."""
+        self._present()
         if self.get(Reg.MOVING) or abs(self.velocity) > 0.5 * _TICKS_PER_S_PER_VEL_UNIT:
             return StatusError.RESULT_FAIL | self.alert()
         turns = math.floor(round(self.position) / TICKS_PER_REV)

@@ -283,3 +283,29 @@ def test_fast_bulk_read_as_in_the_sdk_example(
             return abs(goal - read.getData(1, ADDR_PRESENT_POSITION, 4)) <= 20
 
         _wait_until(arrived)
+
+
+def test_clear_after_stopping_as_the_sdk_example_stops() -> None:
+    """clear_multi_turn.py's own sequence at the factory 57600 baud: the servo turns toward a
+    far goal while the example reads Present Position (the Moving flag reads 1 then), the
+    example writes the last reading as the goal to stop, waits 0.3 s and sends Clear. A real
+    XM430 has stopped by then, so Clear succeeds: the mock judges Moving as it is now."""
+    with MockRig([MockServoSpec(1, "XM430-W350", 2048.0)], MockRigConfig(baudrate=57600)) as rig:
+        port = PortHandler(rig.port_path)
+        assert port.openPort() and port.setBaudRate(57600)
+        ph = PacketHandler(2.0)
+        assert ph.write1ByteTxRx(port, 1, ADDR_OPERATING_MODE, 4) == (COMM_SUCCESS, 0)
+        assert ph.write1ByteTxRx(port, 1, ADDR_TORQUE_ENABLE, 1) == (COMM_SUCCESS, 0)
+        assert ph.write4ByteTxRx(port, 1, ADDR_GOAL_POSITION, 1048575) == (COMM_SUCCESS, 0)
+        t0, present = time.monotonic(), 0
+        while time.monotonic() - t0 < 0.3:
+            present, result, _ = ph.read4ByteTxRx(port, 1, ADDR_PRESENT_POSITION)
+            assert result == COMM_SUCCESS
+        assert present > 2048 + 100  # it was turning
+        assert ph.read1ByteTxRx(port, 1, 122)[0] == 1  # Moving, as last read
+        assert ph.write4ByteTxRx(port, 1, ADDR_GOAL_POSITION, present) == (COMM_SUCCESS, 0)
+        time.sleep(0.3)
+        assert ph.clearMultiTurn(port, 1) == (COMM_SUCCESS, 0)
+        after, result, _ = ph.read4ByteTxRx(port, 1, ADDR_PRESENT_POSITION)
+        assert result == COMM_SUCCESS and after == present % 4096
+        port.closePort()
