@@ -1,5 +1,6 @@
-"""Hardware in the loop for a legged robot: the quadruped's deploy on the physics rig, with its
-base state from the OpenCR's IMU on the bus and leg odometry.
+"""Hardware in the loop for a legged robot: its deploy on the physics rig (the quadruped's or
+the biped's, ``--robot``), with its base state from the OpenCR's IMU on the bus and leg
+odometry.
 
 For each held-out scene seed S (from 1,000,000) this runs, each command in its own process:
 
@@ -17,7 +18,12 @@ simulated trunk when deploy's servos let go at the end) says whether the robot r
 there (within the task's 0.15 m) and how far odometry drifted (estimated minus true base
 position on the floor at the end). The result goes to ``--json`` (default bench_hil_legged.json).
 
-Usage: python bench/bench_hil_legged.py [--scenes 10] [--first 1000000] [--max-step 0.12]
+The JSON also holds ``estimated_success`` (deploy's own verdict), ``true_success`` (the trunk
+truly within the tolerance, upright, no obstacle contact) and ``drift_median_fraction`` (the
+drift at the end over the distance walked, the route's length from the start).
+
+Usage: python bench/bench_hil_legged.py [--robot quadruped|biped] [--scenes 10]
+    [--first 1000000] [--max-step R] [--json F]
 """
 
 from __future__ import annotations
@@ -35,16 +41,21 @@ TOLERANCE_M = 0.15
 """The legged task's goal tolerance."""
 
 
-def _rollout(seed: int, out: Path) -> dict[str, Any]:
-    r = hil_harness.rollout("quadruped", seed, out)
+MAX_STEP = {"quadruped": 0.12, "biped": 0.096}
+"""Default deploy --max-step [rad per 20 ms tick]: the slowest servo's no-load speed (the
+XL430-W250's 57 rpm; the biped's XM430-W350s, 46 rpm)."""
+
+
+def _rollout(robot: str, seed: int, out: Path) -> dict[str, Any]:
+    r = hil_harness.rollout(robot, seed, out)
     return {"success": bool(r["success"]), "time_s": r["time_s"], "steps": r["steps"],
             "final_error_m": r["final_error_m"], "fell": r["fell"], "goal": r["goal"]}
 
 
-def _deploy(seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, Any]:
+def _deploy(robot: str, seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, Any]:
     truth = out / f"truth_{seed}.json"
     s, rc, wall = hil_harness.deploy_on_rig(
-        "quadruped", seed, out, ["--state-out", str(truth)],
+        robot, seed, out, ["--state-out", str(truth)],
         ["--max-step", str(max_step), "--max-seconds", f"{limit_s:.2f}"], timeout_s=600,
     )
     if not truth.exists():
@@ -79,19 +90,23 @@ def _up_z(quat: list[float]) -> float:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--robot", choices=sorted(MAX_STEP), default="quadruped")
     ap.add_argument("--scenes", type=int, default=10)
     ap.add_argument("--first", type=int, default=1_000_000)
-    ap.add_argument("--max-step", type=float, default=0.12,
-                    help="deploy --max-step [rad per tick] (0.12: the XL430-W250's no-load "
-                         "speed, 57 rpm, over one 20 ms tick)")
+    ap.add_argument("--max-step", type=float, default=None,
+                    help="deploy --max-step [rad per tick] (default: the robot's slowest "
+                         "servo's no-load speed over one 20 ms tick, MAX_STEP)")
     ap.add_argument("--json", type=Path, default=Path("bench_hil_legged.json"))
     args = ap.parse_args()
+    max_step = MAX_STEP[args.robot] if args.max_step is None else args.max_step
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_hil_legged_") as tmp:
         out = Path(tmp)
         for seed in range(args.first, args.first + args.scenes):
-            r = _rollout(seed, out)
-            d = _deploy(seed, out, args.max_step, _time_limit(seed))
+            r = _rollout(args.robot, seed, out)
+            limit_s, walked_m = _time_limit(args.robot, seed)
+            d = _deploy(args.robot, seed, out, max_step, limit_s)
+            d["walked_m"] = walked_m
             rows.append({"seed": seed, "rollout": r, "deploy": d})
             print(f"seed {seed}: rollout {'ok  ' if r['success'] else 'FAIL'} "
                   f"{r['time_s']:5.2f} s | deploy {'ok  ' if d['success'] else 'FAIL'} "
@@ -103,8 +118,15 @@ def main() -> int:
     kept = sum(x["deploy"]["success"] for x in both)
     truly = sum(x["deploy"]["success"] and x["deploy"]["reached_true"] for x in both)
     drifts = sorted(x["deploy"]["drift_m"] for x in rows)
+    fractions = sorted(x["deploy"]["drift_m"] / x["deploy"]["walked_m"] for x in rows)
+    true_ok = sum(x["deploy"]["reached_true"] and x["deploy"]["true_upright"]
+                  and not x["deploy"]["obstacle_contact_ticks"] for x in rows)  # fmt: skip
     result = {
-        "scenes": len(rows), "rollout_successes": len(both), "max_step_rad": args.max_step,
+        "robot": args.robot, "scenes": len(rows), "rollout_successes": len(both),
+        "max_step_rad": max_step,
+        "estimated_success": sum(x["deploy"]["success"] for x in rows),
+        "true_success": true_ok,
+        "drift_median_fraction": fractions[len(fractions) // 2],
         "deploy_successes_where_rollout_succeeds": kept,
         "deploy_truly_within_tolerance_where_rollout_succeeds": truly,
         "drift_m": {"median": drifts[len(drifts) // 2], "max": drifts[-1],
@@ -113,24 +135,28 @@ def main() -> int:
         "per_scene": rows,
     }
     args.json.write_text(json.dumps(result, indent=1))
-    print(f"deploy reached the goal (by its estimate) on {kept} of the {len(both)} scenes where "
-          f"rollout succeeded, truly (rig truth) on {truly}; drift median "
-          f"{result['drift_m']['median'] * 100:.1f} cm, max {drifts[-1] * 100:.1f} cm; {args.json}")
+    print(f"{args.robot}: deploy reached the goal (by its estimate) on {kept} of the {len(both)} "
+          f"scenes where rollout succeeded, truly (rig truth) on {truly}; drift median "
+          f"{result['drift_m']['median'] * 100:.1f} cm ({fractions[len(fractions) // 2]:.1%} "
+          f"of the way), max {drifts[-1] * 100:.1f} cm; {args.json}")
     return 0
 
 
-def _time_limit(seed: int) -> float:
-    """The legged task's time limit on scene ``seed`` [s] (it scales with the route)."""
+def _time_limit(robot: str, seed: int) -> tuple[float, float]:
+    """The legged task's time limit on scene ``seed`` [s] (it scales with the route), the
+    stand-up included, and the route's length from the start [m]."""
     import numpy as np
 
     from sim.legged.stand_up import StandUp
     from sim.registry import task_for
 
-    task = task_for("quadruped")
+    task = task_for(robot)
     cfg = task.rollout_config()
-    stage = task.stage(task.scene(seed))
+    scene = task.scene(seed)
+    stage = task.stage(scene)
     stand = StandUp(np.zeros(1), cfg.control_period_s)  # deploy's first ticks: standing up
-    return float(stage.time_limit_s(cfg.settings())) + stand.ticks * cfg.control_period_s
+    limit = float(stage.time_limit_s(cfg.settings())) + stand.ticks * cfg.control_period_s
+    return limit, float(stage.route.length(np.asarray(scene.start[:2])))
 
 
 if __name__ == "__main__":
