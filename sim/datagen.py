@@ -122,13 +122,9 @@ def course_scenes(path: str) -> tuple[Scene, ...]:
     Raises:
         RobopfnnError: no scene file there, or one the task refuses.
     """
-    from sim.scene_file import load_scene
+    from sim.scene_file import load_scene_set
 
-    p = Path(path)
-    files = sorted(p.glob("*.toml")) if p.is_dir() else [p]
-    if not files:
-        raise ConfigError(f"{p}: the folder holds no scene files (*.toml)")
-    return tuple(load_scene(f)[1] for f in files)
+    return tuple(scene for _, scene in load_scene_set(path))
 
 
 def check_handover_model(cfg: DatagenConfig) -> None:

@@ -394,3 +394,21 @@ def _toml(doc: dict[str, Any]) -> str:
             for row in v:
                 lines += ["", f"[[{k}]]", *(f"{kk} = {_value(vv)}" for kk, vv in row.items())]
     return "\n".join(lines) + "\n"
+
+
+def load_scene_set(path: str | Path) -> list[tuple[str, Scene]]:
+    """The scenes of a scene file, or of a folder's ``*.toml`` files in name order, each with
+    its file's path, all of one robot.
+
+    Raises:
+        RobopfnnError: no scene file there, scenes of several robots, or one the task refuses.
+    """
+    p = Path(path)
+    files = sorted(p.glob("*.toml")) if p.is_dir() else [p]
+    if not files:
+        raise ConfigError(f"{p}: the folder holds no scene files (*.toml)")
+    out = [(str(f), load_scene(f)[1]) for f in files]
+    robots = sorted({sc.robot for _, sc in out})
+    if len(robots) > 1:
+        raise ConfigError(f"{p}: scenes of several robots ({', '.join(robots)})")
+    return out

@@ -297,19 +297,14 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _scene_set(path: Path, robot: str) -> list[tuple[str, Any]]:
-    """The scenes of a scene file or of a folder's ``*.toml`` files, all of one robot (the
-    files' own; ``robot``, the flag's, must agree unless it is the flag's default)."""
+    """The scenes of a scene file or of a folder's ``*.toml`` files (the files' robot;
+    ``robot``, the flag's, must agree unless it is the flag's default)."""
     from sim.config import EvalConfig
-    from sim.scene_file import load_scene
+    from sim.scene_file import load_scene_set
 
-    files = sorted(path.glob("*.toml")) if path.is_dir() else [path]
-    if not files:
-        raise ConfigError(f"--scene {path}: the folder holds no scene files (*.toml)")
-    out = [(str(f), load_scene(f)[1]) for f in files]
-    robots = sorted({sc.robot for _, sc in out})
-    if len(robots) > 1:
-        raise ConfigError(f"--scene {path}: scenes of several robots ({', '.join(robots)})")
+    out = load_scene_set(path)
+    theirs = out[0][1].robot
     default = next(f.default for f in dataclasses.fields(EvalConfig) if f.name == "robot")
-    if robot not in (robots[0], default):
-        raise ConfigError(f"--scene {path}: scenes of the {robots[0]}, not of the {robot}")
+    if robot not in (theirs, default):
+        raise ConfigError(f"--scene {path}: scenes of the {theirs}, not of the {robot}")
     return out

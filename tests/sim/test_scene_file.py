@@ -564,3 +564,19 @@ def test_cli_evaluate_on_a_folder_of_scene_files(
     assert [e["scene"] for e in report["pfnn"]["episodes"]] == files
     assert [e["seed"] for e in report["pfnn"]["episodes"]] == [1, 2]
     assert report["pfnn"]["n"] == 2
+
+
+def test_a_scene_set_is_one_robots_files_in_name_order(tmp_path: Path) -> None:
+    from sim.scene_file import load_scene_set
+
+    empty = re.escape(f"{tmp_path}: the folder holds no scene files")
+    with pytest.raises(ConfigError, match=empty):
+        load_scene_set(tmp_path)
+    write_scene_file(task_for("arm").scene(3), tmp_path / "b.toml")
+    write_scene_file(task_for("arm").scene(4), tmp_path / "a.toml")
+    got = load_scene_set(tmp_path)
+    assert [name for name, _ in got] == [str(tmp_path / "a.toml"), str(tmp_path / "b.toml")]
+    assert [sc.seed for _, sc in got] == [4, 3]
+    write_scene_file(task_for("quadruped").scene(3), tmp_path / "c.toml")
+    with pytest.raises(ConfigError, match=r"scenes of several robots \(arm, quadruped\)"):
+        load_scene_set(tmp_path)
