@@ -22,8 +22,11 @@ The JSON also holds ``estimated_success`` (deploy's own verdict), ``true_success
 truly within the tolerance, upright, no obstacle contact) and ``drift_median_fraction`` (the
 drift at the end over the distance walked, the route's length from the start).
 
+``--pose-source sim`` adds motion capture from the rig's truth (10 Hz, 1 cm noise, 50 ms
+delay) fused into deploy's odometry (``deploy --pose-source``).
+
 Usage: python bench/bench_hil_legged.py [--robot quadruped|biped] [--scenes 10]
-    [--first 1000000] [--max-step R] [--json F]
+    [--first 1000000] [--max-step R] [--pose-source none|sim] [--json F]
 """
 
 from __future__ import annotations
@@ -52,11 +55,28 @@ def _rollout(robot: str, seed: int, out: Path) -> dict[str, Any]:
             "final_error_m": r["final_error_m"], "fell": r["fell"], "goal": r["goal"]}
 
 
-def _deploy(robot: str, seed: int, out: Path, max_step: float, limit_s: float) -> dict[str, Any]:
+def _free_port() -> int:
+    """A free UDP port on loopback (for the simulated pose source)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _deploy(robot: str, seed: int, out: Path, max_step: float, limit_s: float,
+            pose_source: bool = False) -> dict[str, Any]:  # fmt: skip
     truth = out / f"truth_{seed}.json"
+    rig_args, deploy_args = ["--state-out", str(truth)], []
+    if pose_source:  # motion capture from the simulation's truth: 10 Hz, 1 cm, 50 ms
+        url = f"udp://127.0.0.1:{_free_port()}"
+        rig_args += ["--pose-to", url, "--pose-rate", "10", "--pose-noise", "0.01",
+                     "--pose-delay", "0.05"]  # fmt: skip
+        deploy_args += ["--pose-source", url]
     s, rc, wall = hil_harness.deploy_on_rig(
-        robot, seed, out, ["--state-out", str(truth)],
-        ["--max-step", str(max_step), "--max-seconds", f"{limit_s:.2f}"], timeout_s=600,
+        robot, seed, out, rig_args,
+        ["--max-step", str(max_step), "--max-seconds", f"{limit_s:.2f}", *deploy_args],
+        timeout_s=600,
     )
     if not truth.exists():
         raise RuntimeError(f"mock-rig {seed} wrote no trunk state")
@@ -96,6 +116,9 @@ def main() -> int:
     ap.add_argument("--max-step", type=float, default=None,
                     help="deploy --max-step [rad per tick] (default: the robot's slowest "
                          "servo's no-load speed over one 20 ms tick, MAX_STEP)")
+    ap.add_argument("--pose-source", choices=("none", "sim"), default="none",
+                    help="sim: the rig sends the simulated base's true pose (10 Hz, 1 cm noise, "
+                         "50 ms delay) and deploy fuses it (--pose-source udp://...)")
     ap.add_argument("--json", type=Path, default=Path("bench_hil_legged.json"))
     args = ap.parse_args()
     max_step = MAX_STEP[args.robot] if args.max_step is None else args.max_step
@@ -105,7 +128,7 @@ def main() -> int:
         for seed in range(args.first, args.first + args.scenes):
             r = _rollout(args.robot, seed, out)
             limit_s, walked_m = _time_limit(args.robot, seed)
-            d = _deploy(args.robot, seed, out, max_step, limit_s)
+            d = _deploy(args.robot, seed, out, max_step, limit_s, args.pose_source == "sim")
             d["walked_m"] = walked_m
             rows.append({"seed": seed, "rollout": r, "deploy": d})
             print(f"seed {seed}: rollout {'ok  ' if r['success'] else 'FAIL'} "
@@ -122,7 +145,8 @@ def main() -> int:
     true_ok = sum(x["deploy"]["reached_true"] and x["deploy"]["true_upright"]
                   and not x["deploy"]["obstacle_contact_ticks"] for x in rows)  # fmt: skip
     result = {
-        "robot": args.robot, "scenes": len(rows), "rollout_successes": len(both),
+        "robot": args.robot, "pose_source": args.pose_source, "scenes": len(rows),
+        "rollout_successes": len(both),
         "max_step_rad": max_step,
         "estimated_success": sum(x["deploy"]["success"] for x in rows),
         "true_success": true_ok,

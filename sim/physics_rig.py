@@ -20,18 +20,25 @@ whole physics steps; a remainder below one step carries over to the next call.
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
+import time
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
 
 from hardware.mock_rig.plant import PlantCommand, PlantState
 from hardware.opencr import ImuReading
+from hardware.pose_source import PoseSample, send_pose
 from robopfnn.errors import ConfigError, SimulationError
 from robopfnn.geometry import quat_to_rpy
 from sim.legged.scenes import LeggedScene, compile_legged_scene
 from sim.robot import actuated_joint_names, home_key_id, load_model
 from sim.scene import Scene, compile_scene
+
+log = logging.getLogger(__name__)
 
 
 class PhysicsPlant:
@@ -195,3 +202,66 @@ def bare_scene(robot: str) -> Scene:
     jnt = model.actuator_trnid[:, 0]
     q = model.key_qpos[key][model.jnt_qposadr[jnt]]
     return Scene(robot, (), (0.0, 0.0, 0.0), tuple(float(v) for v in q))
+
+
+class PoseBroadcaster:
+    """An absolute pose source for a physics rig: the simulated base's true pose, sampled at
+    ``rate_hz``, with Gaussian noise (``noise_m`` [m] on x and y, ``noise_m`` [rad] on yaw),
+    stamped with its capture time (Unix time) and sent ``delay_s`` later as a pose datagram
+    (:mod:`hardware.pose_source`) to ``address``, as motion capture would.
+
+    Args:
+        read_pose: The truth now: base position ``(3,)`` [m] and (w, x, y, z) quaternion.
+        address: ``(host, port)`` to send to.
+        rate_hz: Samples per second.
+        noise_m: Standard deviation of the position noise [m] (and of the yaw's [rad]).
+        delay_s: Latency from capture to sending [s].
+        seed: Seed of the noise.
+    """
+
+    def __init__(self, read_pose: Callable[[], tuple[np.ndarray, np.ndarray]],
+                 address: tuple[str, int], rate_hz: float = 10.0, noise_m: float = 0.01,
+                 delay_s: float = 0.05, seed: int = 0) -> None:  # fmt: skip
+        import socket
+
+        self.read_pose, self.address = read_pose, address
+        self.period_s, self.noise_m, self.delay_s = 1.0 / rate_hz, noise_m, delay_s
+        self.rng = np.random.default_rng(seed)
+        self.sent = 0
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="pose-broadcast", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def sample(self, t: float) -> PoseSample:
+        """The truth now, with noise, stamped ``t`` [s]."""
+        position, quat = self.read_pose()
+        n = self.rng.normal(0.0, self.noise_m, 3)
+        yaw = quat_to_rpy(quat)[2]
+        return PoseSample(t, float(position[0] + n[0]), float(position[1] + n[1]),
+                          float(yaw + n[2]), float(position[2]))  # fmt: skip
+
+    def _run(self) -> None:
+        pending: list[tuple[float, PoseSample]] = []
+        next_t = time.time()
+        while not self._stop.is_set():
+            now = time.time()
+            if now >= next_t:
+                pending.append((now + self.delay_s, self.sample(now)))
+                next_t += self.period_s
+            while pending and pending[0][0] <= now:
+                try:
+                    send_pose(self._sock, self.address, pending.pop(0)[1])
+                    self.sent += 1
+                except OSError as exc:  # nobody listening yet: a datagram is lost, as on a LAN
+                    log.debug("pose datagram not sent: %s", exc)
+            wake = min([next_t, *(p[0] for p in pending)])
+            self._stop.wait(max(0.0, min(wake - time.time(), self.period_s)))
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        self._sock.close()

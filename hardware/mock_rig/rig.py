@@ -19,6 +19,7 @@ legged robot, whose readings the plant may supply).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import select
@@ -26,7 +27,7 @@ import termios
 import threading
 import time
 import tty
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -198,6 +199,13 @@ class MockRig:
             self._master = -1
 
     # -- inspection and fault control (thread safe) ---------------------------------------
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[None]:
+        """Hold the rig still: inside, its servos and plant do not advance (to read a plant
+        consistently from another thread)."""
+        with self._lock:
+            yield
+
     def register(self, servo_id: int, reg: Reg) -> int:
         """Present value of a register of a servo (for tests and tools)."""
         with self._lock:

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any
 
 from robopfnn.cli._paths import chosen_model, in_file, model_file, out_file
 from robopfnn.errors import ConfigError, HardwareError
-from robopfnn.params import add_flags, check_fields, from_args, param
+from robopfnn.params import add_flags, bounded, check_fields, from_args, param
 
 if TYPE_CHECKING:
 
@@ -217,7 +217,21 @@ def _register_mock_rig(sub: Subparsers) -> None:
     p.add_argument("--scene", type=in_file(), default=None, metavar="FILE",
                    help="with --physics: the scene of a scene file, or an MJCF course with "
                         "--goal (as rollout --scene)")
+    _pose_flags(p)
     p.set_defaults(func=_cmd_mock_rig)
+
+
+def _pose_flags(p: argparse.ArgumentParser) -> None:
+    """mock-rig's simulated absolute pose source (motion capture from the simulation's truth)."""
+    p.add_argument("--pose-to", default=None, metavar="udp://HOST:PORT",
+                   help="with --physics, a legged robot: send the simulated base's true pose, "
+                        "as motion capture would, to this address (deploy --pose-source)")
+    p.add_argument("--pose-rate", type=bounded(float, gt=0, le=1000), default=10.0,
+                   metavar="HZ", help="poses per second [10]")
+    p.add_argument("--pose-noise", type=bounded(float, ge=0, le=1), default=0.01, metavar="M",
+                   help="standard deviation of the pose's x and y [m] (and yaw [rad]) [0.01]")
+    p.add_argument("--pose-delay", type=bounded(float, ge=0, le=5), default=0.05, metavar="S",
+                   help="latency from capture to sending [s] [0.05]")
 
 
 def _register_deploy(sub: Subparsers) -> None:
@@ -248,6 +262,10 @@ def _register_deploy(sub: Subparsers) -> None:
                    help="a legged robot's base state: the ID of the OpenCR board on the bus "
                         "whose IMU gives attitude and gyro (leg odometry the position; "
                         "default 200, as on the ROBOTIS OP3)")
+    p.add_argument("--pose-source", default=None, metavar="udp://HOST:PORT",
+                   help="a legged robot: absolute poses of the base (motion capture, a camera, "
+                        "a localiser) as datagrams of hardware.pose_source, fused into the "
+                        "odometry; binds to loopback unless HOST is given")
     p.set_defaults(func=_cmd_deploy)
 
 
@@ -479,6 +497,7 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
         devices.append(VirtualOpenCR(imu_id, BAUD_CODE_OF[config.baudrate], imu))
         what += f", OpenCR IMU at ID {imu_id}"
     rig = MockRig.from_servo_map(servo_map, config, plant=plant, devices=devices)
+    poses = _pose_broadcast(args, plant, rig)
 
     def _stop(signum: int, frame: FrameType | None) -> None:
         rig.stop()
@@ -491,10 +510,34 @@ def _cmd_mock_rig(args: argparse.Namespace) -> int:
     try:
         rig.serve()
     finally:
+        if poses is not None:
+            poses.close()
         rig.close()
         if plant is not None and args.state_out is not None:
             _write_plant_state(plant, args.state_out)
     return 0
+
+
+def _pose_broadcast(args: argparse.Namespace, plant: Any, rig: Any) -> Any:
+    """mock-rig's simulated pose source, started, or None without ``--pose-to``."""
+    if args.pose_to is None:
+        return None
+    from hardware.pose_source import parse_pose_source
+
+    address = parse_pose_source(args.pose_to)
+    if plant is None or not plant.floating:
+        raise ConfigError("--pose-to sends a legged robot's simulated pose: it needs --physics "
+                          "and a floating-base robot")
+    from sim.physics_rig import PoseBroadcaster
+
+    def truth() -> Any:
+        with rig.locked():
+            return plant.base_pose()
+
+    poses = PoseBroadcaster(truth, address, args.pose_rate, args.pose_noise, args.pose_delay,
+                            seed=args.seed)  # fmt: skip
+    poses.start()
+    return poses
 
 
 def _floating(robot: str) -> bool:
@@ -627,14 +670,23 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
     _check_mjcf(servo_map)
     _one_blas_thread()
     source, rate, what, scene = _deploy_source(args, flags, dflags, servo_map)
+    poses = _fuse_pose(args, source)
     last: list[np.ndarray] = []
 
     def measured(q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
         last[:] = [np.array(q, dtype=float)]  # the state the source last saw (logged or not)
         return source(q, dq)
 
-    result, bus_stats = _stream(args, measured, source, servo_map, rate, what, scene is not None)
+    try:
+        result, bus_stats = _stream(args, measured, source, servo_map, rate, what,
+                                    scene is not None)  # fmt: skip
+    finally:
+        if poses is not None:
+            poses.close()
     summary = result.summary()
+    if poses is not None:
+        summary["pose_source"] = {"accepted": poses.accepted, "dropped": dict(poses.dropped),
+                                  "fused": source.base_state.used}  # fmt: skip
     summary["bus_stats"] = bus_stats
     summary["config"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
                          if k != "func"}
@@ -661,6 +713,26 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
         ok = result.reason is StopReason.DONE and verdict is not None and verdict["success"]
         return 0 if ok else 1
     return 0 if result.reason.ok else 1
+
+
+def _fuse_pose(args: argparse.Namespace, source: Any) -> Any:
+    """With ``--pose-source``: a listener for absolute poses, fused into the legged source's
+    base state (:class:`sim.legged.odometry.PoseFused`); None without."""
+    if args.pose_source is None:
+        return None
+    from hardware.pose_source import UdpPoseListener, parse_pose_source
+
+    host, port = parse_pose_source(args.pose_source)
+    base = getattr(source, "base_state", None)
+    if base is None or args.dry_run:
+        raise ConfigError("--pose-source corrects a legged robot's odometry on a rig: it needs "
+                          "a legged robot, a goal and --port")
+    from sim.legged.odometry import PoseFused
+
+    listener = UdpPoseListener(host, port)
+    source.base_state = PoseFused(base, listener)
+    log.info("fusing absolute poses from udp://%s:%d", host, listener.port)
+    return listener
 
 
 def _check_deploy_flags(args: argparse.Namespace, flags: SceneFlags) -> None:

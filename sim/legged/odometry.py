@@ -9,12 +9,15 @@ run). Each is a :class:`sim.deploy.BaseStateSource`.
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
 
+from hardware.pose_source import PoseSample
 from robopfnn.errors import ConfigError
 from robopfnn.geometry import quat_to_rpy, rpy_to_quat
 from sim.deploy import AttitudeSensor, BaseState, free_joint
@@ -197,6 +200,80 @@ class ImuLegOdometry:
         state = BaseState(position=position, quat=quat, lin_vel=velocity, gyro=gyro)
         self.trace.append(state)
         return state
+
+
+class PoseFeed(Protocol):
+    """Where absolute poses come from (:class:`hardware.pose_source.UdpPoseListener`)."""
+
+    def latest(self) -> PoseSample | None: ...
+
+
+class PoseFused:
+    """A base state whose position an absolute pose source corrects (motion capture, a
+    camera): the odometry's own estimate plus an offset that each new pose pulls, by
+    ``gain``, towards what the pose says the estimate was at its capture time (the delay is
+    taken out by looking the estimate up in its recent history). Attitude, gyro and velocity
+    are the odometry's.
+
+    Args:
+        inner: The base state to correct (:class:`ImuLegOdometry`).
+        poses: The pose source.
+        gain: Fraction of each pose's disagreement taken at once (1: jump to it).
+        clock: The clock the poses' times are on [s] (Unix time).
+        history_s: How far back the estimate is remembered [s]; older poses are ignored.
+    """
+
+    def __init__(
+        self,
+        inner: ImuLegOdometry,
+        poses: PoseFeed,
+        gain: float = 0.5,
+        clock: Callable[[], float] = time.time,
+        history_s: float = 2.0,
+    ) -> None:
+        if not 0 < gain <= 1:
+            raise ConfigError(f"pose fusion gain {gain} must be in (0, 1]")
+        self.inner, self.poses, self.gain = inner, poses, gain
+        self.clock, self.history_s = clock, history_s
+        self.offset = np.zeros(2)
+        self.used = 0
+        self._last_t = -math.inf
+        self._times: list[float] = []
+        self._xy: list[np.ndarray] = []
+        self.trace: list[BaseState] = []
+
+    @property
+    def imu(self) -> AttitudeSensor | None:
+        return self.inner.imu
+
+    @imu.setter
+    def imu(self, value: AttitudeSensor | None) -> None:
+        self.inner.imu = value
+
+    def __call__(self, q: np.ndarray, dq: np.ndarray) -> BaseState:
+        s = self.inner(q, dq)
+        now = self.clock()
+        self._times.append(now)
+        self._xy.append(np.asarray(s.position[:2], dtype=float).copy())
+        while self._times and self._times[0] < now - self.history_s:
+            self._times.pop(0)
+            self._xy.pop(0)
+        self._correct(self.poses.latest())
+        position = np.array(s.position, dtype=float)
+        position[:2] += self.offset
+        state = BaseState(position=position, quat=s.quat, lin_vel=s.lin_vel, gyro=s.gyro)
+        self.trace.append(state)
+        return state
+
+    def _correct(self, pose: PoseSample | None) -> None:
+        if pose is None or pose.t <= self._last_t or not self._times or pose.t < self._times[0]:
+            return
+        self._last_t = pose.t
+        t = np.asarray(self._times)
+        then = np.array([np.interp(pose.t, t, [p[0] for p in self._xy]),
+                         np.interp(pose.t, t, [p[1] for p in self._xy])])  # fmt: skip
+        self.offset += self.gain * (np.array([pose.x, pose.y]) - (then + self.offset))
+        self.used += 1
 
 
 def floor_height(model: mujoco.MjModel) -> float | None:
