@@ -731,7 +731,9 @@ def _fuse_pose(args: argparse.Namespace, source: Any) -> Any:
 
     listener = UdpPoseListener(host, port)
     source.base_state = PoseFused(base, listener)
-    log.info("fusing absolute poses from udp://%s:%d", host, listener.port)
+    source.tolerance_m -= PoseFused.STOP_MARGIN_M  # the verdict stays the task's tolerance
+    log.info("fusing absolute poses from udp://%s:%d; stopping %.0f cm inside the tolerance",
+             host, listener.port, 100 * PoseFused.STOP_MARGIN_M)  # fmt: skip
     return listener
 
 

@@ -223,6 +223,11 @@ class PoseFused:
         history_s: How far back the estimate is remembered [s]; older poses are ignored.
     """
 
+    STOP_MARGIN_M = 0.02
+    """How far inside the goal tolerance a deploy fused so should stop [m]: the fused
+    estimate is good to about 1 cm on the physics rig (drift median 0.7-0.8 cm, max 1.6 cm),
+    so where the estimate is inside by this much, so is the truth."""
+
     def __init__(
         self,
         inner: ImuLegOdometry,

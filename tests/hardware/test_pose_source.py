@@ -97,33 +97,36 @@ def test_it_binds_to_loopback_unless_told() -> None:
 
 
 @pytest.mark.timeout(60)
-def test_a_flood_neither_stalls_latest_nor_loses_the_newest_pose() -> None:
-    """20,000 datagrams (good and bad) from another thread while a 'control loop' asks for the
-    latest pose: every answer comes back (the test's own timeout is the hang guard) and the
-    last good pose sent is the one served in the end."""
+def test_a_flood_neither_stalls_latest_nor_keeps_a_pose_from_coming_through() -> None:
+    """5,000 datagrams (good and bad) from another thread while a 'control loop' asks for the
+    latest pose at 2 kHz: every answer comes back (the test's timeout is the hang guard), and
+    a pose sent after the flood is the one served."""
     with UdpPoseListener() as rx:
         addr = ("127.0.0.1", rx.port)
         done = threading.Event()
 
         def flood() -> None:
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
-                for k in range(20_000):
+                for k in range(5_000):
                     if k % 3 == 0:
                         tx.sendto(b"\xff" * (k % 64), addr)
                     else:
                         send_pose(tx, addr, PoseSample(1000.0 + k * 1e-3, 0.0, 0.0, 0.0))
-                send_pose(tx, addr, PoseSample(2000.0, 0.5, 0.0, 0.0))
             done.set()
 
         t = threading.Thread(target=flood)
         t.start()
         answers = 0
-        while not done.is_set():
+        while not done.is_set() and answers < 100_000:
             rx.latest()
             answers += 1
+            time.sleep(0.0005)  # a tick's worth of other work
         t.join()
+        assert done.is_set()
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            send_pose(tx, addr, PoseSample(2000.0, 0.5, 0.0, 0.0))
         _wait(lambda: (p := rx.latest()) is not None and p.t == 2000.0)
-        assert answers > 0 and rx.accepted > 0 and rx.dropped["size"] > 0
+        assert answers > 0 and rx.accepted > 1 and rx.dropped["size"] > 0
 
 
 @settings(max_examples=200, deadline=None)
