@@ -123,9 +123,18 @@ def test_a_flood_neither_stalls_latest_nor_keeps_a_pose_from_coming_through() ->
             time.sleep(0.0005)  # a tick's worth of other work
         t.join()
         assert done.is_set()
+        # after it, poses come through again: sent at a source's pace (the kernel may still
+        # drop one while the flood drains: UDP), the newest is served
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
-            send_pose(tx, addr, PoseSample(2000.0, 0.5, 0.0, 0.0))
-        _wait(lambda: (p := rx.latest()) is not None and p.t == 2000.0)
+            sent = iter(range(10**6))
+
+            def served() -> bool:
+                send_pose(tx, addr, PoseSample(2000.0 + 0.1 * next(sent), 0.5, 0.0, 0.0))
+                time.sleep(0.02)
+                p = rx.latest()
+                return p is not None and p.t >= 2000.0 and p.x == 0.5
+
+            _wait(served)
         assert answers > 0 and rx.accepted > 1 and rx.dropped["size"] > 0
 
 
