@@ -42,8 +42,6 @@ class EpisodeSettings:
     stop_tolerance_m: float
 
 
-
-
 @dataclass(frozen=True)
 class RolloutConfig:
     """Episode settings.
@@ -73,7 +71,6 @@ class RolloutConfig:
 
 EVAL_SEED_BASE = 1_000_000
 """Evaluation scenes use seeds from here on; training seeds must stay below it."""
-
 
 
 @dataclass(frozen=True)
@@ -168,6 +165,14 @@ class DatagenConfig:
         "legged: draw each episode's servo P gain, floor friction and trunk mass (domain "
         "randomisation; the task's ranges, e.g. P gain x0.8-1.2)",
     )
+    command_share: float = param(
+        0.0,
+        "legged: share of the episodes driven by a seeded random command timeline on an open "
+        "floor (velocity and turn rate changing every 2-5 s) instead of walking to a goal",
+        ge=0,
+        le=1,
+    )
+    command_seconds: float = param(20.0, "length of a command episode [s]", gt=1, le=600)
     scene: str | None = None
     """A scene file, or a folder of them: the episodes run on these scenes (seed ``seed + k``
     on file ``k`` modulo their number, in name order; the seeds draw the action noise and
@@ -183,9 +188,7 @@ class DatagenConfig:
         if any(v is None for v in values):
             raise ConfigError("datagen config not resolved by its task (sim.task.Task.resolve)")
         period, tolerance, stop = (float(v) for v in values)  # type: ignore[arg-type]
-        return RolloutConfig(
-            control_period_s=period, tolerance_m=tolerance, stop_tolerance_m=stop
-        )
+        return RolloutConfig(control_period_s=period, tolerance_m=tolerance, stop_tolerance_m=stop)
 
     def __post_init__(self) -> None:
         """The checks that need no task; the task fills its defaults and checks the rest
@@ -223,6 +226,9 @@ class DatagenConfig:
             )
 
 
+EvalTask = Literal["goal", "command"]
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     """Evaluation settings (see the module docstring)."""
@@ -245,6 +251,12 @@ class EvalConfig:
     style: str | None = param(
         None, "legged style of the scenes' walk, e.g. trot-slow (default: the robot's first)"
     )
+    task: EvalTask = param(
+        "goal",
+        "goal: walk or reach to held-out goals among obstacles; command: follow held-out random "
+        "command timelines on an open floor (legged; velocity and turn-rate errors, falls)",
+    )
+    seconds: float = param(20.0, "with --task command: length of each timeline [s]", gt=1, le=600)
 
     def __post_init__(self) -> None:
         check_fields(self, "evaluation config")

@@ -55,6 +55,7 @@ __all__ = [
     "run_datagen_episode",
 ]
 
+
 def resolve(cfg: DatagenConfig) -> DatagenConfig:
     """``cfg`` with its task's defaults filled in and checked (:meth:`sim.task.Task.resolve`)."""
     return task_for(cfg.robot).resolve(cfg)
@@ -68,8 +69,9 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
     cfg = task.resolve(cfg)
     strat = strategy(None if cfg.handover_model is None else cfg.aggregation)
     settings = StrategySettings.of(cfg)
+    commanded = is_command_episode(cfg, seed)
     try:
-        scene = episode_scene(task, cfg, seed)
+        scene = task.command_scene(seed) if commanded else episode_scene(task, cfg, seed)
         styles = task.style_names(cfg)
         style = draw_style(styles, seed) if styles else None
         stage = task.stage(scene, style=style, styled=bool(styles))
@@ -83,16 +85,19 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
             dynamics = stage.randomize_dynamics(np.random.default_rng([seed, 2]))
         rng = np.random.default_rng([seed, 1])
         policy = strat.policy(expert, pfnn, rng, settings)
-        res = run_episode(
-            scene,
-            policy,
-            rcfg,
-            stage=stage,
-            action_noise=cfg.action_noise,
-            rng=rng,
-            record=True,
-            full_observation=getattr(cfg.features, "link_jacobian", False),
-        )
+        if commanded:
+            res = _command_episode(stage, policy, cfg, seed, rng)
+        else:
+            res = run_episode(
+                scene,
+                policy,
+                rcfg,
+                stage=stage,
+                action_noise=cfg.action_noise,
+                rng=rng,
+                record=True,
+                full_observation=getattr(cfg.features, "link_jacobian", False),
+            )
     except RobopfnnError as exc:
         return EpisodeOutcome(seed, False, f"error: {exc}", {})
     outcome = strat.outcome(seed, settings, stage, res, policy)
@@ -100,9 +105,35 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         outcome.summary.update(seed=seed, course=cfg.scene)
     if style is not None:
         outcome.summary["style"] = style
+    if commanded:
+        outcome.summary["commands"] = True
     if dynamics is not None:
         outcome.summary["dynamics"] = dynamics
     return outcome
+
+
+def is_command_episode(cfg: DatagenConfig, seed: int) -> bool:
+    """Whether episode ``seed`` is driven by commands (a share ``cfg.command_share`` of the
+    episodes, drawn by seed)."""
+    return cfg.command_share > 0 and bool(
+        np.random.default_rng([seed, 3]).random() < cfg.command_share
+    )
+
+
+def _command_episode(
+    stage: Any, policy: Any, cfg: DatagenConfig, seed: int, rng: np.random.Generator
+) -> Any:
+    """A recorded run of ``policy`` on a random command timeline of ``seed``, as a rollout's
+    result (:meth:`sim.steer.SteerRun.as_episode`)."""
+    from robopfnn.command.sources import random_timeline
+    from sim.steer import run_commands
+
+    ranges = stage.command_ranges(cfg.expert)
+    source = random_timeline(ranges, np.random.default_rng([seed, 4]), cfg.command_seconds,
+                             stage.style.name if stage.style is not None else None)  # fmt: skip
+    run = run_commands(stage, policy, source, cfg.rollout().settings(), cfg.command_seconds,
+                       record=True, action_noise=cfg.action_noise, rng=rng)  # fmt: skip
+    return run.as_episode(seed)
 
 
 def episode_scene(task: Task[Any, Any, Any], cfg: DatagenConfig, seed: int) -> Scene:

@@ -52,6 +52,7 @@ ExpT = TypeVar("ExpT")
 """A task's expert tuning (the arm's ``ExpertConfig``, ...)."""
 ObsT_contra = TypeVar("ObsT_contra", contravariant=True)
 
+
 class DynamicsRanges(Protocol):
     """What a task draws an episode's dynamics from (:meth:`Task.dynamics_ranges`)."""
 
@@ -301,6 +302,8 @@ class Task(ABC, Generic[ObsT, FeatT, ExpT]):
         filled = {k: v for k, v in given.items() if getattr(cfg, k) is None}
         if cfg.randomize_dynamics and self.dynamics_ranges() is None:
             raise ConfigError(f"the {self.robot}'s {self.name} task has no dynamics randomisation")
+        if cfg.command_share and not self.takes_commands:
+            raise ConfigError(f"the {self.robot}'s {self.name} task takes no velocity commands")
         if cfg.handover_model is not None and cfg.aggregation not in self.aggregations:
             raise ConfigError(
                 f"the {self.robot}'s task supports aggregation "
@@ -313,6 +316,15 @@ class Task(ABC, Generic[ObsT, FeatT, ExpT]):
             if getattr(features, "n_styles", n) != n:
                 filled["features"] = replace(features, n_styles=n)
         return replace(cfg, **filled) if filled else cfg
+
+    takes_commands: ClassVar[bool] = False
+    """Whether the task's stages are steered by velocity commands (:mod:`sim.steer`; a task
+    that says so gives :meth:`command_scene` and stages with ``command_ranges``,
+    ``command_guide`` and ``steer``)."""
+
+    def command_scene(self, seed: int) -> Scene:
+        """An open scene for commanded walking, drawn from ``seed``."""
+        raise ConfigError(f"the {self.robot}'s {self.name} task takes no velocity commands")
 
     def style_names(self, cfg: DatagenConfig) -> tuple[str, ...]:
         """The styles ``cfg``'s episodes draw from (empty: unstyled)."""

@@ -32,6 +32,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "robopfnn.cli.hardware",
     "robopfnn.cli.motion",
     "robopfnn.cli.pfnn",
+    "robopfnn.cli.play",
     "robopfnn.cli.replay",
     "robopfnn.cli.robots",
     "robopfnn.cli.scene",

@@ -282,6 +282,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         _check_model_file(args.model, cfg.robot)
     for name in ("report.json", "report.md", "report.png"):
         check_output_file(args.output / name)
+    if cfg.task == "command":
+        return _evaluate_commands(cfg, args)
     report = evaluate(cfg, args.output, args.model, scenes)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -291,6 +293,28 @@ def _evaluate(args: argparse.Namespace) -> int:
         f"evaluate: PFNN success {p['success_rate'] * 100:.1f} %, "
         f"expert {e['success_rate'] * 100:.1f} % "
         f"on {cfg.episodes} {'scenes of yours' if scenes else 'held-out scenes'}; "
+        f"report in {args.output}"
+    )
+    return 0
+
+
+def _evaluate_commands(cfg: Any, args: argparse.Namespace) -> int:
+    from sim.command_eval import evaluate_commands
+
+    if args.scene is not None:
+        raise ConfigError("--task command walks open floors: it takes no --scene")
+    report = evaluate_commands(cfg, args.output, args.model)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text((args.output / "report.json").read_text())
+    p, e = report["pfnn"], report["expert"]
+    fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
+    print(
+        f"evaluate: velocity error median PFNN {fmt(p['velocity_error_median_mps'])} m/s "
+        f"(expert {fmt(e['velocity_error_median_mps'])}), turn rate "
+        f"{fmt(p['yaw_rate_error_median_radps'])} rad/s "
+        f"(expert {fmt(e['yaw_rate_error_median_radps'])}), falls {p['fall_rate'] * 100:.0f} % "
+        f"(expert {e['fall_rate'] * 100:.0f} %) on {cfg.episodes} held-out timelines; "
         f"report in {args.output}"
     )
     return 0

@@ -34,7 +34,7 @@ from robopfnn.errors import ConfigError
 from robopfnn.layout import Layout
 from sim import robot as robotlib
 from sim.legged import kernels
-from sim.legged.route import FloorRoute
+from sim.legged.guide import FloorGuide
 
 _UP = np.array([0.0, 0.0, 1.0])
 _RAY_MAX = np.inf
@@ -424,7 +424,7 @@ def to_root(world_xy: np.ndarray, world_yaw: np.ndarray, pose: np.ndarray) -> np
 
 
 def trajectory_samples(
-    history: BaseHistory, route: FloorRoute, pose: np.ndarray, cfg: LeggedFeatureConfig
+    history: BaseHistory, route: FloorGuide, pose: np.ndarray, cfg: LeggedFeatureConfig
 ) -> np.ndarray:
     """The 12 (``cfg.n_samples``) trajectory samples in the root frame, ``(n_samples, 4)``
     rows of ``(forward, left, dir_forward, dir_left)`` [m, m, -, -], oldest first: the past
@@ -541,7 +541,7 @@ def legged_feature_groups(
     data: mujoco.MjData,
     spec: LeggedFeatureSpec,
     history: BaseHistory,
-    route: FloorRoute,
+    route: FloorGuide,
     cfg: LeggedFeatureConfig,
     styles: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
@@ -579,7 +579,7 @@ def legged_input(
     data: mujoco.MjData,
     spec: LeggedFeatureSpec,
     history: BaseHistory,
-    route: FloorRoute,
+    route: FloorGuide,
     cfg: LeggedFeatureConfig,
     styles: np.ndarray | None = None,
 ) -> np.ndarray:

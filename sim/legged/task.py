@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 import mujoco
 import numpy as np
 
+from robopfnn.command.command import CommandRanges
 from robopfnn.errors import ConfigError
 from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
@@ -49,6 +50,7 @@ from sim.legged.features import (
     legged_input_layout,
     legged_output_layout,
 )
+from sim.legged.guide import CommandGuide, FloorGuide
 from sim.legged.odometry import StandingBase, imu_odometry
 from sim.legged.quadruped_expert import (
     LeggedState,
@@ -211,13 +213,14 @@ class _ExpertLimits:
 
 
 class LeggedExpertPolicy:
-    """The gait expert steered along the route: each step the route's velocity command (pure
-    pursuit), then the expert's joint targets. ``phases`` records the gait clock after each
-    step (the phase the targets belong to)."""
+    """The gait expert steered by the stage's guide (``guide()``, asked each step): the
+    route's velocity command (pure pursuit) or the commands', then the expert's joint
+    targets. ``phases`` records the gait clock after each step (the phase the targets belong
+    to)."""
 
-    def __init__(self, expert: GaitExpert, route: FloorRoute) -> None:
+    def __init__(self, expert: GaitExpert, guide: Callable[[], FloorGuide]) -> None:
         self.expert = expert
-        self.route = route
+        self.guide = guide
         self.dt = expert.dt
         self.limits = _ExpertLimits(expert.cfg.max_vx, expert.cfg.max_accel)
         self.phases: list[float] = []
@@ -247,7 +250,7 @@ class LeggedExpertPolicy:
             self.expert.clock.reset((phase - step) % TWO_PI)
 
     def act(self, obs: LeggedObservation) -> np.ndarray:
-        self.expert.command(*self.route.velocity_command(obs.pose))
+        self.expert.command(*self.guide().velocity_command(obs.pose))
         q = self.expert.step(obs.state)
         self.phases.append(self.expert.phase)
         return q
@@ -304,6 +307,7 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
             ROUTE_MARGIN_M,
             config=RouteConfig(max_speed=self.max_speed, max_yaw_rate=self.max_yaw_rate),
         )
+        self.guide: FloorGuide = self.route
         self.goal_xy = np.asarray(scene.goal[:2], dtype=float)
         self.classes = GeomClasses(model)
         self._feet = frozenset(self.spec.foot_geoms)
@@ -340,6 +344,33 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
     def begin(self, settings: EpisodeSettings) -> None:
         self.history = BaseHistory(settings.control_period_s, self.features.window_s)
 
+    def steer(self, guide: FloorGuide | None) -> None:
+        """Steer by ``guide`` (a :class:`sim.legged.guide.CommandGuide`) from now on: the
+        future trajectory and the expert's commands come from it; None: the route again.
+        Policies made after this follow it."""
+        self.guide = self.route if guide is None else guide
+
+    def command_ranges(self, config: Any = None) -> CommandRanges:
+        """The commands this stage's expert walks well: its speed, backward and turn limits
+        in this style (``config``: the expert's tuning, default the walker's), no sideways
+        step (neither gait takes one)."""
+        cfg = config or self.walker.default_config()
+        if self.style is not None:
+            cfg = self.style.expert_config(cfg)
+        return CommandRanges(
+            max_vx=float(cfg.max_vx),
+            max_vx_back=float(cfg.max_vx_back),
+            max_yaw_rate=float(cfg.max_yaw_rate),
+            turn_slowdown=float(getattr(cfg, "turn_slowdown", 0.0)),
+            styles=self.task.styles(),
+        )
+
+    def command_guide(self, control_period_s: float) -> CommandGuide:
+        """A command guide with this stage's future samples and limits."""
+        f = self.features
+        return CommandGuide(f.n_future, f.sample_dt, control_period_s, self.max_speed,
+                            self.max_yaw_rate)  # fmt: skip
+
     def time_limit_s(self, settings: EpisodeSettings) -> float:
         length = self.route.length(self._start_xy())
         if not math.isfinite(length):
@@ -354,7 +385,7 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
         pose = base_pose(data, self.spec)
         self.history.push(pose)
         groups = legged_feature_groups(
-            self.model, data, self.spec, self.history, self.route, self.features, self._style_w
+            self.model, data, self.spec, self.history, self.guide, self.features, self._style_w
         )
         return LeggedObservation(
             state=self._measure(data),
@@ -422,7 +453,7 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
         if self.style is not None:
             config = self.style.expert_config(config or self.walker.default_config())
         expert = self.walker.make_expert(self.model, config, settings.control_period_s)
-        return LeggedExpertPolicy(expert, self.route)
+        return LeggedExpertPolicy(expert, lambda: self.guide)
 
     def pfnn(self, model_path: Path | None = None, mode: Mode = "cubic") -> LeggedPFNNPolicy:
         from robopfnn.models import default_model_path
@@ -431,9 +462,7 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
         from sim.robot import actuated_joint_names
 
         path = default_model_path(self.task.robot) if model_path is None else Path(model_path)
-        pfnn = load_pfnn(
-            path, robot=self.task.robot, joint_names=actuated_joint_names(self.model)
-        )
+        pfnn = load_pfnn(path, robot=self.task.robot, joint_names=actuated_joint_names(self.model))
         styled = "traj_style" in pfnn.input_layout.names
         default = self._default_style()
         if not styled and self.style is not None and self.style != default:
@@ -512,7 +541,7 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
     def frame_overlay(self, policy: object) -> Callable[[mujoco.MjData], np.ndarray] | None:
         """The route from the base, just above the floor."""
         b = self.spec.base_body
-        route = self.route
+        route = self.guide
 
         def points(data: mujoco.MjData) -> np.ndarray:
             pts = route.path(np.asarray(data.xpos[b][:2]))
@@ -579,6 +608,7 @@ class LeggedWalkTask(Task[LeggedObservation, LeggedFeatureConfig, LeggedExpertCo
     # the reach's handover and recovery rephase the expert's part to end a cycle at the goal;
     # a gait clock runs on, so only relabelling applies
     aggregations: ClassVar[tuple[str, ...]] = ("relabel",)
+    takes_commands: ClassVar[bool] = True
     episode_defaults: ClassVar[dict[str, float]] = {
         "max_time_s": 20.0,
         "tolerance_m": 0.15,
@@ -613,6 +643,14 @@ class LeggedWalkTask(Task[LeggedObservation, LeggedFeatureConfig, LeggedExpertCo
 
     def scene(self, seed: int, *, start_noise_rad: float = 0.0) -> LeggedScene:
         return legged_scene_from_seed(self.robot, seed, self.scene_config)
+
+    def command_scene(self, seed: int) -> LeggedScene:
+        """An open floor for commanded walking (no obstacles; the goal, which no one walks
+        to, 3 m ahead), the start drawn from ``seed``."""
+        return legged_scene_for_goal(
+            self.robot, (3.0, 0.0), obstacles=0, seed=seed, config=self.scene_config,
+            default_seed=seed,
+        )  # fmt: skip
 
     def scene_from_spec(self, spec: SceneSpec) -> LeggedScene:
         return legged_scene_from_spec(spec, self.scene_config)
