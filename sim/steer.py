@@ -3,9 +3,10 @@ for the evaluation of command following.
 
 Each control step the source is polled at the step's time (through the silence watchdog when
 one is given), the command reaches the stage's :class:`sim.legged.guide.CommandGuide` before
-the observation is built, so a key pressed before step ``k`` is in step ``k``'s future
-trajectory; the policy acts, physics steps, the judge speaks. The run ends when the source's
-timeline ends, after ``seconds``, or at a fall.
+the observation is built, and the frame hook (the viewer's sync, which takes its key presses)
+runs between the physics step and the poll, so a key pressed while step ``k`` is shown is in
+the next action's future trajectory; the policy acts, physics steps, the judge speaks. The
+run ends when the source's timeline ends, after ``seconds``, or at a fall.
 
 :func:`measured_velocity` and :func:`command_errors` judge the run against the commands:
 the base velocity over one gait cycle (centred; the sway within a cycle is not an error), in
@@ -144,7 +145,8 @@ def run_commands(
         settings: Control period and the task's episode settings.
         seconds: Longest run [s] (a timeline's end stops it sooner).
         watchdog: Silence handling (default: a silent source means stop at once).
-        on_frame: Called after reset and after each step (rendering, the viewer's sync).
+        on_frame: Called after reset and after each physics step, before the poll (rendering,
+            the viewer's sync).
         on_command: Called with each step's command (an overlay).
         keep_going: Asked after each step; False ends the run (a viewer closed).
         stop_on_fall: End the run at a fall (a viewer runs on: its user resets).
@@ -194,12 +196,12 @@ def _drive(
     env = Env(stage.model, EnvConfig(control_period_s=dt))
     env.reset(np.asarray(stage.scene.q_start))
     stage.begin(settings)
+    if hooks.on_frame is not None:
+        hooks.on_frame(stage.model, env.data)
     cmd = _poll(source, 0.0, watchdog)
     guide.set_command(cmd)
     obs = stage.observe(env.data)
     policy.reset(obs)
-    if hooks.on_frame is not None:
-        hooks.on_frame(stage.model, env.data)
     rows: list[tuple[float, ...]] = []
     e = np.empty(0)
     run = SteerRun(dt, e, e, e, e, e, e)
@@ -222,6 +224,8 @@ def _drive(
             run.changes.append(t - dt)
             run.styles.append(cmd.style)
         last = cmd
+        if hooks.on_frame is not None:  # the viewer's keys reach this step's poll
+            hooks.on_frame(stage.model, env.data)
         cmd = _poll(source, t, watchdog)
         guide.set_command(cmd)
         if hooks.on_command is not None:
@@ -232,8 +236,6 @@ def _drive(
         phase = float(getattr(policy, "phase", math.nan))
         vel = last.velocity
         rows.append((t, *vel, *pose, phase, float(v.obstacle_contact), float(v.fell)))
-        if hooks.on_frame is not None:
-            hooks.on_frame(stage.model, env.data)
         if (
             (v.fell and hooks.stop_on_fall)
             or source.finished(t)
