@@ -113,6 +113,8 @@ class PFNNTargetSource:
         self.n = int(self.model.nu)
         self._started = False
         self._last: np.ndarray | None = None
+        self.goal_stop = True
+        """Whether the goal within tolerance ends the walk (off for a commanded walk)."""
         self.q_trace: list[np.ndarray] = []
         """The measured joints of every call (the state each step was judged on)."""
 
@@ -139,7 +141,7 @@ class PFNNTargetSource:
         if not self._started:
             self.stage.begin(self.settings)
         obs = self.stage.observe(self.data, full=self._full)
-        if self.stage.judge(self.data, obs).error_m < self.tolerance_m:
+        if self.goal_stop and self.stage.judge(self.data, obs).error_m < self.tolerance_m:
             return None
         if not self._started:
             self.policy.reset(obs)
@@ -226,3 +228,60 @@ def robot_geoms_on_floor(model: Any, data: Any, classes: Any) -> list[str]:
             if classes.is_robot[mine] and classes.is_floor[other]:
                 names.append(model.geom(int(mine)).name or f"geom{int(mine)}")
     return names
+
+
+class CommandedTargetSource:
+    """A legged robot's PFNN target source steered by commands instead of to a goal.
+
+    Each tick after the stand-up, the command source is polled at the tick's time (ticks times
+    the control period: the stream holds that rate) through the silence watchdog, and the
+    command goes to the stage's :class:`sim.legged.guide.CommandGuide`, so that the PFNN's
+    future-trajectory input comes from it, as in ``play``; the goal never stops the walk. A
+    silent source (a gamepad unplugged, a network feed lost) holds its last command until
+    ``watchdog.timeout_s``, then stops the robot in place; the stream ends (None) when the
+    timeline ends.
+
+    Args:
+        inner: The legged task's deploy source (:meth:`sim.task.Task.deploy_source`).
+        commands: Where the commands come from (:class:`robopfnn.command.sources.CommandSource`).
+        watchdog: Silence handling (:class:`robopfnn.command.watchdog.CommandWatchdog`).
+        control_period_s: The stream's tick [s].
+    """
+
+    def __init__(self, inner: PFNNTargetSource, commands: Any, watchdog: Any,
+                 control_period_s: float) -> None:  # fmt: skip
+        stage: Any = inner.stage
+        if not hasattr(stage, "command_guide"):
+            raise ConfigError(f"the {stage.task.robot}'s task takes no velocity commands")
+        self.inner = inner
+        self.commands = commands
+        self.watchdog = watchdog
+        self.dt = float(control_period_s)
+        self.guide = stage.command_guide(self.dt)
+        stage.steer(self.guide)
+        inner.goal_stop = False
+        self.ticks = 0
+        self.command_log: list[tuple[float, Any]] = []
+        """``(t_s, command)`` at each change."""
+
+    @property
+    def base_state(self) -> Any:
+        """The inner source's base state (where the IMU and a pose fusion are hooked in)."""
+        return self.inner.base_state
+
+    @base_state.setter
+    def base_state(self, value: Any) -> None:
+        self.inner.base_state = value
+
+    def __call__(self, q_meas: np.ndarray, dq_meas: np.ndarray) -> np.ndarray | None:
+        stand = self.inner.stand_up
+        if stand is None or stand.done:
+            t = self.ticks * self.dt
+            if self.commands.finished(t):
+                return None
+            cmd = self.watchdog(t, self.commands.poll(t))
+            if not self.command_log or self.command_log[-1][1] != cmd:
+                self.command_log.append((t, cmd))
+            self.guide.set_command(cmd)
+            self.ticks += 1
+        return self.inner(q_meas, dq_meas)

@@ -44,6 +44,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
+from robopfnn.cli._commands import COMMANDS_HELP
 from robopfnn.cli._paths import chosen_model, in_file, model_file, out_file
 from robopfnn.errors import ConfigError, HardwareError
 from robopfnn.params import add_flags, bounded, check_fields, from_args, param
@@ -247,6 +248,11 @@ def _register_deploy(sub: Subparsers) -> None:
                    help="PFNN model: a file, or a robot's name (or 'default') for its shipped one")
     p.add_argument("--trajectory", type=in_file(), default=None,
                    help="stream a CSV/npz joint trajectory instead of the controller")
+    p.add_argument("--commands", default=None, metavar="FILE|keyboard|gamepad",
+                   help="a legged robot: steer its PFNN by commands instead of to a goal: "
+                        f"{COMMANDS_HELP} (the terminal's keys: arrows/WASD, space stops); "
+                        "a source silent for 0.3 s stops the robot; --scene-seed or --scene "
+                        "give obstacles (default: an open floor)")
     add_flags(p, SceneFlags)
     p.add_argument("--scene", type=in_file(), default=None, metavar="FILE",
                    help="the scene of a scene file, or an MJCF course with --goal (as rollout "
@@ -681,8 +687,10 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
         result, bus_stats = _stream(args, measured, source, servo_map, rate, what,
                                     scene is not None)  # fmt: skip
     finally:
-        if poses is not None:
-            poses.close()
+        for held in (poses, getattr(source, "commands", None)):
+            close = getattr(held, "close", None)
+            if close is not None:
+                close()
     summary = result.summary()
     if poses is not None:
         summary["pose_source"] = {"accepted": poses.accepted, "dropped": dict(poses.dropped),
@@ -691,15 +699,7 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
     summary["config"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
                          if k != "func"}
     lg = load_log(args.log)
-    verdict = None
-    # a legged dry run holds the base at the start: the stream, its limits and targets are
-    # what it checks, not a walk it cannot make
-    to_goal = scene is not None and not (args.dry_run and _floating(args.robot))
-    if to_goal:
-        assert scene is not None
-        verdict = _deploy_verdict(scene, source, lg, last, summary)
-    elif scene is not None:
-        summary["checked"] = "stream, limits and targets (the base held at the start: no walk)"
+    to_goal, verdict = _judge_deploy(args, scene, source, lg, last, summary)
     json_path = args.log.with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
     png_path = args.log.with_suffix(".png")
@@ -744,7 +744,13 @@ def _check_deploy_flags(args: argparse.Namespace, flags: SceneFlags) -> None:
     if (args.port is None) == (not args.dry_run):
         raise ConfigError("give exactly one of --port P or --dry-run")
     wants_goal = args.goal is not None or flags.scene_seed is not None or args.scene is not None
-    if wants_goal == (args.trajectory is not None):
+    if args.commands is not None:
+        if args.goal is not None or args.trajectory is not None:
+            raise ConfigError("--commands steers the robot: it takes no --goal or --trajectory")
+        if not _floating(args.robot):
+            raise ConfigError(f"--commands steers a legged robot's walk; the {args.robot} "
+                              "reaches to a --goal")
+    elif wants_goal == (args.trajectory is not None):
         raise ConfigError("give exactly one of --goal, --scene-seed S, --scene FILE or "
                           "--trajectory FILE")
     if args.trajectory is not None and args.model is not None:
@@ -767,6 +773,8 @@ def _deploy_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFl
         rate = dflags.rate or 100.0
         return TrajectorySource(q, t_s, rate), rate, f"trajectory {args.trajectory}", None
     _require_sim_seam()
+    if args.commands is not None:
+        return _commanded_source(args, flags, dflags)
     scene = _scene(args.robot, args.goal, flags, args.scene)
     assert scene is not None
     model = chosen_model(args.model)
@@ -775,6 +783,32 @@ def _deploy_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFl
     what = (f"PFNN to goal {', '.join(f'{v:.3f}' for v in scene.goal)}"
             + (f" (scene seed {flags.scene_seed})" if flags.scene_seed is not None else ""))
     return source, rate, what, scene
+
+
+def _commanded_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFlags
+                      ) -> tuple[Any, float, str, Scene]:  # fmt: skip
+    """The PFNN source steered by ``--commands`` (:class:`sim.deploy.CommandedTargetSource`),
+    on the scene of ``--scene-seed``/``--scene`` or an open floor."""
+    from robopfnn.cli._commands import gamepad, timeline_or_live
+    from robopfnn.command.sources import KeyboardSource
+    from robopfnn.command.terminal import TerminalKeys
+    from robopfnn.command.watchdog import CommandWatchdog
+    from sim.deploy import CommandedTargetSource
+    from sim.registry import task_for
+
+    task = task_for(args.robot)
+    scene = _scene(args.robot, None, flags, args.scene) or task.command_scene(0)
+    model = chosen_model(args.model)
+    inner = _pfnn_source(args.robot, scene, model, args.dry_run)
+    ranges = inner.stage.command_ranges()
+    named = timeline_or_live(args.commands, ranges)
+    if named is None and args.commands == "gamepad":
+        named = gamepad(ranges, required=True), "gamepad"
+    elif named is None:
+        named = TerminalKeys(KeyboardSource(ranges)), "the terminal's keys"
+    rate = dflags.rate or _model_rate_hz(args.robot, model)
+    source = CommandedTargetSource(inner, named[0], CommandWatchdog(), 1.0 / rate)
+    return source, rate, f"PFNN steered by {named[1]}", scene
 
 
 def _stream(args: argparse.Namespace, measured: Any, source: Any, servo_map: ServoMap,
@@ -820,6 +854,34 @@ def _stream(args: argparse.Namespace, measured: Any, source: Any, servo_map: Ser
         if rig is not None:
             rig.close()
     return result, vars(bus.stats)
+
+
+def _judge_deploy(args: argparse.Namespace, scene: Scene | None, source: Any, lg: Any,
+                  last: list[Any], summary: dict[str, Any]) -> tuple[bool, Any]:
+    """Whether the deploy is judged by its goal, and the verdict (added to ``summary``)."""
+    # a legged dry run holds the base at the start: the stream, its limits and targets are
+    # what it checks, not a walk it cannot make; a commanded walk has no goal
+    to_goal = scene is not None and not (args.dry_run and _floating(args.robot))
+    to_goal = to_goal and args.commands is None
+    verdict = None
+    if to_goal:
+        assert scene is not None
+        verdict = _deploy_verdict(scene, source, lg, last, summary)
+    elif scene is not None:
+        summary["checked"] = "stream, limits and targets (the base held at the start: no walk)"
+    if args.commands is not None:
+        _commands_summary(source, summary, args.dry_run)
+    return to_goal, verdict
+
+
+def _commands_summary(source: Any, summary: dict[str, Any], dry_run: bool) -> None:
+    """What a commanded walk was asked, added to ``summary`` (it has no goal to judge)."""
+    log_ = [{"t_s": round(t, 3), "vx": c.vx, "vy": c.vy, "yaw_rate": c.yaw_rate,
+             "stop": c.stop, "style": c.style} for t, c in source.command_log]  # fmt: skip
+    summary["commands"] = {"changes": log_, "watchdog_trips": source.watchdog.trips,
+                           "ticks_steered": source.ticks}  # fmt: skip
+    if not dry_run:
+        summary["checked"] = "stream, limits and targets (a commanded walk has no goal)"
 
 
 def _deploy_verdict(scene: Scene, source: Any, lg: Any, last: list[Any],

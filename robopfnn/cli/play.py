@@ -8,11 +8,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+from robopfnn.cli._commands import LIVE_SOURCES
 from robopfnn.cli._paths import chosen_model, in_file, model_file, out_file
 from robopfnn.errors import ConfigError
 from robopfnn.params import bounded
-
-LIVE_SOURCES = ("keyboard", "gamepad")
 
 
 def register(sub: Any) -> None:
@@ -91,28 +90,25 @@ def _source(args: argparse.Namespace, stage: Any) -> tuple[Any, str]:
     """The command source and how to name it."""
     import numpy as np
 
+    from robopfnn.cli._commands import gamepad, timeline_or_live
     from robopfnn.command.sources import KeyboardSource, random_timeline
-    from robopfnn.command.timeline import read_timeline
 
     ranges = stage.command_ranges()
     given = args.commands
     if given in LIVE_SOURCES and args.headless:
         raise ConfigError(f"--commands {given} is live: it needs the viewer (drop --headless)")
-    if given is not None and given not in LIVE_SOURCES:
-        return read_timeline(Path(given), ranges), f"timeline {given}"
+    timeline = timeline_or_live(given, ranges) if given is not None else None
+    if timeline is not None:
+        return timeline
     if args.headless:
         seed = args.seed or 0
         style = stage.style.name if stage.style is not None else None
         src = random_timeline(ranges, np.random.default_rng(seed), args.seconds or 20.0, style)
         return src, f"random timeline of seed {seed}"
     if given != "keyboard":
-        from robopfnn.command.sources import GamepadSource, pygame_gamepad
-
-        pad = pygame_gamepad()
+        pad = gamepad(ranges, required=given == "gamepad")
         if pad is not None:
-            return GamepadSource(pad, ranges), "gamepad"
-        if given == "gamepad":
-            raise ConfigError("no gamepad found (connect one; pip install 'robopfnn[play]')")
+            return pad, "gamepad"
     return KeyboardSource(ranges), "keyboard"
 
 
@@ -158,7 +154,7 @@ def _run(
     from sim.steer import run_commands
 
     if args.headless:
-        rec = _recorder(args, stage, policy, settings) if args.video else None
+        rec = _recorder(args, stage, policy, settings, seconds) if args.video else None
         return run_commands(stage, policy, source, settings, seconds, on_frame=rec), rec, None
     from robopfnn.command.sources import KeyboardSource
     from sim.play import ViewerSession
@@ -176,12 +172,12 @@ def _run(
     return run, None, session
 
 
-def _recorder(args: argparse.Namespace, stage: Any, policy: Any, settings: Any) -> Any:
-    from sim.render import VideoRecorder
+def _recorder(
+    args: argparse.Namespace, stage: Any, policy: Any, settings: Any, seconds: float
+) -> Any:
+    from sim.render import stage_recorder
 
-    every = max(1, round(1.0 / (25.0 * settings.control_period_s)))  # 25 frames a second
-    return VideoRecorder(fps=1.0 / (every * settings.control_period_s), every=every,
-                         overlay=stage.frame_overlay(policy), **stage.camera())  # fmt: skip
+    return stage_recorder(stage, policy, settings.control_period_s, seconds, args.video)
 
 
 def _outputs(

@@ -146,8 +146,11 @@ def timeline_to_json(src: TimelineSource) -> dict[str, Any]:
 
 
 def write_timeline(src: TimelineSource, path: str | Path) -> Path:
-    """Write ``src`` as JSON to ``path``; returns the path."""
+    """Write ``src`` as JSON to ``path`` (``.json``: the format that holds the duration);
+    returns the path."""
     p = Path(path)
+    if p.suffix.lower() != ".json":
+        raise ConfigError(f"{p}: a timeline is written as .json (it holds the duration)")
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(timeline_to_json(src), indent=1) + "\n")
     return p

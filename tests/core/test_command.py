@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -288,3 +289,22 @@ def test_timeline_json_is_the_documented_format(tmp_path) -> None:
             {"t": 9.0, "vx": 0.0, "vy": 0.0, "yaw_rate": 0.0, "stop": True},
         ],
     }
+
+
+def test_terminal_key_codes_are_the_viewers() -> None:
+    from robopfnn.command.sources import KEY_DOWN, KEY_LEFT, KEY_RIGHT, KEY_SPACE, KEY_UP
+    from robopfnn.command.terminal import key_codes
+
+    assert key_codes("\x1b[A\x1b[B\x1b[C\x1b[D") == [KEY_UP, KEY_DOWN, KEY_RIGHT, KEY_LEFT]
+    assert key_codes("\x1bOA") == [KEY_UP]  # application cursor mode
+    assert key_codes("wasd 2r") == [ord("W"), ord("A"), ord("S"), ord("D"), KEY_SPACE,
+                                    ord("2"), ord("R")]  # fmt: skip
+    assert key_codes("\x1b\t\x07é") == []
+
+
+def test_terminal_keys_refuse_a_stream_that_is_no_terminal(tmp_path: Path) -> None:
+    from robopfnn.command.sources import KeyboardSource
+    from robopfnn.command.terminal import TerminalKeys
+
+    with (tmp_path / "f").open("w+") as f, pytest.raises(ConfigError, match="terminal"):
+        TerminalKeys(KeyboardSource(CommandRanges(0.25, max_yaw_rate=1.0)), f)

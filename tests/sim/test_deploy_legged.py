@@ -18,9 +18,11 @@ from hardware.mock_rig.opencr import VirtualOpenCR
 from hardware.port import open_port
 from hardware.servo_map import load_servo_map
 from hardware.stream import StopReason, StreamConfig, Streamer
+from robopfnn.command.command import Command
+from robopfnn.command.watchdog import CommandWatchdog
 from robopfnn.errors import ConfigError
 from robopfnn.geometry import quat_to_rpy
-from sim.deploy import PFNNTargetSource, judge_trajectory
+from sim.deploy import CommandedTargetSource, PFNNTargetSource, judge_trajectory
 from sim.legged.odometry import imu_odometry
 from sim.legged.stand_up import StandUp
 from sim.physics_rig import physics_plant
@@ -196,3 +198,61 @@ def test_the_goal_verdict_names_what_touched_the_floor_in_a_fall() -> None:
     verdict = judge_trajectory(scene, q, base)
     assert verdict["fall_ticks"] == 3 and verdict["first_fall_tick"] == 0
     assert verdict["fall_floor_geoms"].get("trunk") == 3 and not verdict["success"]
+
+
+class _SilentAfter:
+    """Speaks ``cmd`` until ``quiet_s`` into the walk, then nothing (a gamepad unplugged)."""
+
+    def __init__(self, cmd: Command, quiet_s: float) -> None:
+        self.cmd, self.quiet_s = cmd, quiet_s
+
+    def poll(self, t_s: float) -> Command | None:
+        return self.cmd if t_s < self.quiet_s else None
+
+    def finished(self, t_s: float) -> bool:
+        return False
+
+
+def test_a_silent_command_source_stops_the_robot_on_the_physics_rig(tmp_path: Path) -> None:
+    """Steered forward by commands through the bus of a physics rig, the quadruped walks; its
+    source goes silent, 0.3 s later the watchdog's stop reaches the PFNN's trajectory input and
+    the trunk comes to rest, standing."""
+    scene = TASK.command_scene(0)
+    plant = physics_plant(scene)
+    servo_map = load_servo_map(models_xml.servos_toml("quadruped"))
+    rig = MockRig.from_servo_map(servo_map, MockRigConfig(baudrate=servo_map.baudrate),
+                                 plant=plant, devices=[VirtualOpenCR(source=plant.imu)])
+    rig.start()
+    stage = TASK.stage(scene)
+    policy = stage.pfnn()
+    base = imu_odometry(stage, policy)
+    stand = StandUp(np.asarray(scene.q_start), 0.02)
+    inner = PFNNTargetSource(stage, policy, base_state=base, stand_up=stand)
+    source = CommandedTargetSource(inner, _SilentAfter(Command(0.15, 0.0, 0.0), 2.0),
+                                   CommandWatchdog(0.3), 0.02)
+    where: list[np.ndarray] = []
+
+    def traced(q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
+        where.append(plant.base_pose()[0].copy())
+        return source(q, dq)
+
+    bus = Bus(open_port(rig.port_path, servo_map.baudrate, 20.0), servo_map)
+    try:
+        bus.verify()
+        base.imu = oc.OpenCRImu(bus)
+        limits = bus.configure()
+        cfg = StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=stand.ticks + 225)
+        result = Streamer(bus, cfg, tmp_path / "log.csv", limits).run(traced)
+    finally:
+        bus.close()
+        rig.close()
+    assert result.reason is StopReason.MAX_TICKS
+    assert source.watchdog.trips == 1
+    times = [t for t, _ in source.command_log]
+    assert times[0] == 0.0 and times[-1] == pytest.approx(1.98 + 0.3)  # 0.3 s after the last
+    assert source.command_log[-1][1].stop
+    xy = np.array(where)[stand.ticks :, :2]
+    walked = np.linalg.norm(xy[100] - xy[0])  # the first 2 s, commanded at 0.15 m/s
+    after = np.linalg.norm(xy[-1] - xy[-50])  # the last second, stopped
+    assert walked > 0.05 and after < 0.5 * walked  # from a stand, the blend ramps up
+    assert np.array(where)[-1][2] > 0.75 * stage.standing_z  # standing

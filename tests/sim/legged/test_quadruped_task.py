@@ -132,3 +132,38 @@ def test_the_target_source_needs_a_base_state_for_a_floating_base() -> None:
     q = np.asarray(TASK.scene(1_000_003).q_start)
     out = src(q, np.zeros_like(q))
     assert out is not None and out.shape == q.shape and np.all(np.isfinite(out))
+
+
+def test_deploy_dry_run_steered_by_a_timeline_ends_with_it(tmp_path: Path) -> None:
+    tl = tmp_path / "walk.csv"
+    tl.write_text("t,vx,stop\n0,0.1,\n0.2,,true\n")  # ends 2 s after its last row
+    log = tmp_path / "deploy.csv"
+    rc = main(["deploy", "--robot", "quadruped", "--dry-run", "--commands", str(tl),
+               "--log", str(log)])  # fmt: skip
+    assert rc == 0
+    summary = json.loads(log.with_suffix(".json").read_text())
+    assert summary["reason"] == "done"  # the timeline's end, after the 2 s stand-up
+    assert summary["ticks"] == 100 + 110
+    changes = summary["commands"]["changes"]
+    assert [c["t_s"] for c in changes] == [0.0, 0.2] and changes[1]["stop"]
+    assert summary["commands"]["watchdog_trips"] == 0 and "goal_verdict" not in summary
+
+
+@pytest.mark.parametrize(
+    ("extra", "says"),
+    [
+        (["--goal", "1,0"], "takes no --goal"),
+        (["--robot", "arm"], "reaches to a --goal"),
+    ],
+)
+def test_deploy_commands_refusals(
+    extra: list[str], says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tl = tmp_path / "t.json"
+    tl.write_text("{}")
+    argv = ["deploy", "--robot", "quadruped", "--dry-run", "--commands", str(tl),
+            "--log", str(tmp_path / "d.csv"), *extra]  # fmt: skip
+    if "--robot" in extra:
+        argv = argv[:1] + argv[3:]
+    assert main(argv) == 2
+    assert says in capsys.readouterr().err
