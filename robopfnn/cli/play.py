@@ -22,13 +22,14 @@ def register(sub: Any) -> None:
         "play",
         help="steer a legged robot live in the MuJoCo viewer (keys or a gamepad), or headless "
         "from a command timeline",
-        description="Each control step a command (forward speed, turn rate, style, stop) sets "
-        "the PFNN's desired future trajectory, blended from the current motion as in the "
-        "original PFNN demo. In the viewer: up/W and down/S step the speed, left/A and "
-        "right/D the turn rate, 1-3 pick a style, space stops, R resets (a quarter of the "
-        "range a press; MuJoCo's own viewer shortcuts stay on the same keys). --headless runs "
+        description="Each control step a command (forward speed, turn rate, stop) sets the "
+        "PFNN's desired future trajectory, blended from the current motion as in the original "
+        "PFNN demo. In the viewer: up/W and down/S step the speed, left/A and right/D the "
+        "turn rate, space stops, R resets (a quarter of the range a press; MuJoCo's own "
+        "viewer shortcuts stay on the same keys); a run walks one --style. --headless runs "
         "without a window: --commands FILE (JSON or CSV timeline) or a seeded random timeline "
-        "(--seed S --seconds T); --video, --json and --plot keep what it did.",
+        "(--seed S --seconds T); --video, --json and --plot keep what it did. Commands and "
+        "the timeline format: docs/commands.md.",
     )
     p.add_argument("--robot", choices=task_names(), default="quadruped", help="robot [quadruped]")
     p.add_argument(

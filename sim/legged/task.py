@@ -353,7 +353,9 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
     def command_ranges(self, config: Any = None) -> CommandRanges:
         """The commands this stage's expert walks well: its speed, backward and turn limits
         in this style (``config``: the expert's tuning, default the walker's), no sideways
-        step (neither gait takes one)."""
+        step (neither gait takes one). A run walks one style (``play --style``): the only
+        style a command may name is the stage's own, so a timeline that switches styles is
+        refused rather than silently walked in one."""
         cfg = config or self.walker.default_config()
         if self.style is not None:
             cfg = self.style.expert_config(cfg)
@@ -362,7 +364,7 @@ class LeggedStage(Stage[LeggedObservation, LeggedFeatureConfig, LeggedExpertConf
             max_vx_back=float(cfg.max_vx_back),
             max_yaw_rate=float(cfg.max_yaw_rate),
             turn_slowdown=float(getattr(cfg, "turn_slowdown", 0.0)),
-            styles=self.task.styles(),
+            styles=() if self.style is None else (self.style.name,),
         )
 
     def command_guide(self, control_period_s: float) -> CommandGuide:
