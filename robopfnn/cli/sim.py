@@ -209,7 +209,7 @@ def _rollout(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from robopfnn.cli._scene import resolve_scene
     from robopfnn.models import default_model_path
-    from sim.render import VideoRecorder
+    from sim.render import stage_recorder
     from sim.rollout import run_episode
 
     task, scene, label = resolve_scene(args.robot, args.scene, args.goal, args.obstacles,
@@ -226,13 +226,8 @@ def _rollout(args: argparse.Namespace) -> int:
     )
     rec = None
     if args.video:
-        every = max(1, round(1.0 / (25.0 * cfg.control_period_s)))  # 25 frames a second
-        rec = VideoRecorder(
-            fps=1.0 / (every * cfg.control_period_s),
-            every=every,
-            overlay=stage.frame_overlay(policy),
-            **stage.camera(),
-        )
+        seconds = stage.time_limit_s(cfg.settings())
+        rec = stage_recorder(stage, policy, cfg.control_period_s, seconds, args.video)
     res = run_episode(
         scene, policy, cfg, stage=stage, on_frame=rec, kinematic=args.mode == "kinematic"
     )
