@@ -25,6 +25,13 @@ from robopfnn.command.command import Command
 from robopfnn.command.sources import KeyboardSource
 from sim.steer import SteerRun, measured_velocity
 
+OVERLAY_PERIOD_S = 0.25
+"""Longest time between two refreshes of the overlay's measured speed and phase [s] (wall)."""
+
+SPEED_TAU_S = 0.5
+"""Time constant of the overlay's measured speed [s]: about a gait cycle, so that the sway
+within a step does not read as speed."""
+
 
 def overlay_lines(
     cmd: Command, speed: tuple[float, float, float], phase: float, style: str | None, note: str
@@ -59,6 +66,8 @@ class ViewerSession:
         policy: The driving policy (its ``phase``, when it has one).
         realtime: Hold real time (False: as fast as it computes).
         launch: ``mujoco.viewer.launch_passive`` or a stand-in with its signature.
+        overlay_period_s: Longest wait [s] before the measured speed and phase are shown anew;
+            a new command, style or key word is shown at the next frame.
     """
 
     def __init__(
@@ -68,6 +77,7 @@ class ViewerSession:
         policy: Any,
         realtime: bool = True,
         launch: Any = None,
+        overlay_period_s: float = OVERLAY_PERIOD_S,
     ) -> None:
         self.keyboard = keyboard
         self.base_body = base_body
@@ -78,8 +88,14 @@ class ViewerSession:
         self.handle: Any = None
         self.cmd = Command(stop=True)
         self.late_steps = 0
+        self.overlay_period_s = overlay_period_s
         self._t0 = 0.0
         self._sim0 = 0.0
+        self._shown: tuple[Any, ...] | None = None
+        self._shown_at = -math.inf
+        self.speed = np.zeros(3)
+        """The base's velocity (forward, left, yaw rate), low-passed over ``SPEED_TAU_S``."""
+        self._speed_t: float | None = None
 
     def _open(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         launch = self._launch
@@ -105,15 +121,40 @@ class ViewerSession:
         if self.handle is None:
             self._open(model, data)
         self.take_keys()
-        phase = float(getattr(self.policy, "phase", math.nan))
-        style = self.cmd.style
-        texts = overlay_lines(self.cmd, base_velocity(data, self.base_body), phase, style,
-                              self.keyboard.message)  # fmt: skip
-        with self.handle.lock():
-            self.handle.set_texts((None, None, *texts))
+        self._measure(data)
+        self._show_overlay(data)
         self.handle.sync()
         if self.realtime:
             self._pace(float(data.time))
+
+    def _measure(self, data: mujoco.MjData) -> None:
+        v = np.asarray(base_velocity(data, self.base_body))
+        t = float(data.time)
+        if self._speed_t is None or t < self._speed_t:  # the first frame, or a reset
+            self.speed[:] = v
+        else:
+            self.speed += (1.0 - math.exp(-(t - self._speed_t) / SPEED_TAU_S)) * (v - self.speed)
+        self._speed_t = t
+
+    def _show_overlay(self, data: mujoco.MjData) -> None:
+        """Hand the overlay to the viewer when the command, style or key word changed, else
+        once ``overlay_period_s`` has passed.
+
+        ``set_texts`` waits until the render thread has taken the previous text, once a frame:
+        handing it over every step would hold the loop to the render rate (slow motion where a
+        frame takes longer than a step, as under software GL). It is not called under
+        ``handle.lock()``: the render thread takes that lock before it takes the text, so the
+        wait would never end.
+        """
+        shown = (self.cmd, self.keyboard.message)
+        if shown == self._shown and time.perf_counter() - self._shown_at < self.overlay_period_s:
+            return
+        phase = float(getattr(self.policy, "phase", math.nan))
+        speed = (float(self.speed[0]), float(self.speed[1]), float(self.speed[2]))
+        texts = overlay_lines(self.cmd, speed, phase, self.cmd.style,
+                              self.keyboard.message)  # fmt: skip
+        self.handle.set_texts((None, None, *texts))
+        self._shown, self._shown_at = shown, time.perf_counter()
 
     def _pace(self, sim_time: float) -> None:
         if sim_time < self._sim0:  # a reset

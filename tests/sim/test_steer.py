@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from contextlib import nullcontext
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -82,11 +82,19 @@ class _FakeViewer:
     def __init__(self) -> None:
         self.texts: list[Any] = []
         self.syncs = 0
+        self.locked = False
 
+    @contextmanager
     def lock(self) -> Any:
-        return nullcontext()
+        self.locked = True
+        try:
+            yield
+        finally:
+            self.locked = False
 
     def set_texts(self, texts: Any) -> None:
+        # the binding's set_texts waits for the render thread, which needs the lock first
+        assert not self.locked, "set_texts under the viewer's lock never returns"
         self.texts.append(texts)
 
     def sync(self) -> None:
