@@ -9,10 +9,14 @@ walking values: the facing turns early, the path bends late). The samples integr
 velocity profile as a body moving on the floor (its velocity in its own frame), so they are
 positions and facings in the current base frame, as the PFNN's trajectory input is.
 
-The current motion is the robot's measured base velocity, low-passed over ``current_tau_s``:
-where the original corrects the blend by the network's predicted future trajectory, a robot's
-PFNN here predicts its next base velocity, a one-step prediction of that same measurement, so
-the correction is the measurement itself, the same in the experts' data and at run time.
+The *current* motion the samples start from is the blend's own: the target, low-passed over
+``current_tau_s`` (``current_from="desired"``), so that the future trajectory says where the
+user wants the robot to go, as the route's samples do in the goal mode, and the PFNN's past
+trajectory and base-velocity inputs say where it actually goes. Starting from the robot's
+measured velocity instead (``current_from="measured"``, closer to the demo's correction by the
+network's own predicted trajectory) feeds the robot's speed back as the desired one: a
+quadruped PFNN trained that way walked 0.2-0.3 m/s whatever it was asked (0.1 m/s, or a stop),
+a median velocity error of 0.072 m/s on 20 validation timelines against its expert's 0.011.
 """
 
 from __future__ import annotations
@@ -35,8 +39,10 @@ class BlendConfig:
         turn_smooth: The same for the target turn rate.
         bias_pos: Exponent of the velocity blend over the samples (< 1: late).
         bias_dir: Exponent of the turn-rate blend (> 1: early).
-        current_tau_s: Time constant of the low-pass on the measured velocity [s].
+        current_tau_s: Time constant of the current motion's low-pass [s].
         substeps: Integration steps per sample interval.
+        current_from: What the current motion follows: ``"desired"`` (the target) or
+            ``"measured"`` (the robot's measured velocity, :meth:`CommandTrajectory.measure`).
     """
 
     velocity_smooth: float = 0.9
@@ -45,12 +51,17 @@ class BlendConfig:
     bias_dir: float = 2.0
     current_tau_s: float = 0.2
     substeps: int = 4
+    current_from: str = "desired"
 
     def __post_init__(self) -> None:
         if not (0 < self.velocity_smooth <= 1 and 0 < self.turn_smooth <= 1):
             raise ConfigError("blend smoothing shares must lie in (0, 1]")
         if self.bias_pos <= 0 or self.bias_dir <= 0 or self.substeps < 1:
             raise ConfigError("blend biases must be > 0 and substeps >= 1")
+        if self.current_from not in ("desired", "measured"):
+            raise ConfigError(
+                f"current_from must be 'desired' or 'measured', got {self.current_from!r}"
+            )
 
 
 def blend_shares(n: int, bias: float) -> np.ndarray:
@@ -121,12 +132,15 @@ class CommandTrajectory:
         want = np.asarray(cmd.velocity, dtype=float)
         self.target[:2] += c.velocity_smooth * (want[:2] - self.target[:2])
         self.target[2] += c.turn_smooth * (want[2] - self.target[2])
+        if c.current_from == "desired":
+            self.current += self._alpha * (self.target - self.current)
         self.command = cmd
 
     def measure(self, velocity: np.ndarray) -> None:
-        """Take one control step's measured base velocity ``(forward, left, yaw rate)``."""
+        """Take one control step's measured base velocity ``(forward, left, yaw rate)`` (the
+        current motion where ``current_from`` is ``"measured"``; else unused)."""
         v = np.asarray(velocity, dtype=float)[:3]
-        if np.all(np.isfinite(v)):
+        if self.cfg.current_from == "measured" and np.all(np.isfinite(v)):
             self.current += self._alpha * (v - self.current)
 
     def velocities(self) -> np.ndarray:

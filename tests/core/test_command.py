@@ -91,7 +91,8 @@ def test_integrate_body_straight_and_circle() -> None:
 
 
 def test_trajectory_blends_current_towards_command_by_hand() -> None:
-    cfg = BlendConfig(velocity_smooth=1.0, turn_smooth=1.0, current_tau_s=0.0, substeps=1)
+    cfg = BlendConfig(velocity_smooth=1.0, turn_smooth=1.0, current_tau_s=0.0, substeps=1,
+                      current_from="measured")  # fmt: skip
     tr = CommandTrajectory(2, 0.5, 0.02, cfg)
     tr.measure(np.array([0.1, 0.0, 0.0]))  # tau 0: the current motion is the measurement
     tr.set_command(Command(0.3, 0.0, 0.0))
@@ -102,6 +103,22 @@ def test_trajectory_blends_current_towards_command_by_hand() -> None:
     pts, _ = tr.future()
     assert pts[:, 0] == pytest.approx([0.5 * v[0, 0], 0.5 * v[0, 0] + 0.15])
     assert pts[:, 1] == pytest.approx([0.0, 0.0])
+
+
+def test_the_desired_current_motion_lags_the_target() -> None:
+    """By default the samples start from the target low-passed over ``current_tau_s``, and a
+    measurement changes nothing."""
+    cfg = BlendConfig(velocity_smooth=1.0, turn_smooth=1.0, current_tau_s=0.1)
+    tr = CommandTrajectory(3, 1 / 3, 0.02, cfg)
+    a = 1 - math.exp(-0.02 / 0.1)
+    tr.set_command(Command(0.2, 0.0, 0.5))
+    tr.measure(np.array([1.0, 1.0, 1.0]))
+    assert tr.current == pytest.approx([0.2 * a, 0.0, 0.5 * a])
+    tr.set_command(Command(0.2, 0.0, 0.5))
+    assert tr.current == pytest.approx([0.2 * (1 - (1 - a) ** 2), 0.0, 0.5 * (1 - (1 - a) ** 2)])
+    assert tr.velocities()[-1] == pytest.approx([0.2, 0.0, 0.5])  # the last sample: the target
+    with pytest.raises(ConfigError, match="current_from"):
+        BlendConfig(current_from="odometry")
 
 
 def test_target_smoothing_per_step() -> None:
