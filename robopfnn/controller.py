@@ -295,6 +295,10 @@ class ArmInputBuilder:
             )
         self._goal_q = q_goal.copy()
 
+    def set_future_fn(self, future_fn: FutureFn) -> None:
+        """A new desired future trajectory (a moved goal's guide); the history stays."""
+        self.future_fn = future_fn
+
     def set_last_target(self, q_target: np.ndarray) -> None:
         """Record the joint targets commanded after this step (the next input holds them)."""
         self._last = np.array(q_target, dtype=float)
@@ -399,6 +403,20 @@ class ArmPFNNController:
     def reset(self) -> None:
         """Start a new reach: phase 0, empty history."""
         self.builder.reset()
+        self.phase = 0.0
+
+    def retarget(
+        self, future_fn: FutureFn | None = None, goal_posture: np.ndarray | None = None
+    ) -> None:
+        """Start a new reach from where the arm is, to a goal that moved: the phase starts
+        again at 0 (one reach is one cycle), the end-effector history and the last target
+        stay (the arm is moving). ``future_fn``: the new goal's guide, for a model with a
+        field guide (a straight guide reads the goal from the observation); ``goal_posture``:
+        the new goal's witness ``(n,)`` [rad], for a model that takes one."""
+        if future_fn is not None and self.builder.cfg.guide == "field":
+            self.builder.set_future_fn(future_fn)
+        if goal_posture is not None and self.builder.cfg.goal_posture:
+            self.builder.set_goal_posture(goal_posture)
         self.phase = 0.0
 
     def step(self, obs: ArmObservation) -> np.ndarray:

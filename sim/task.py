@@ -322,6 +322,10 @@ class Task(ABC, Generic[ObsT, FeatT, ExpT]):
     that says so gives :meth:`command_scene` and stages with ``command_ranges``,
     ``command_guide`` and ``steer``)."""
 
+    takes_goal_moves: ClassVar[bool] = False
+    """Whether the task's goal may move during a run (the arm's: its stages have
+    ``move_goal`` and :mod:`sim.arm.follow` runs them under a goal timeline)."""
+
     def command_scene(self, seed: int) -> Scene:
         """An open scene for commanded walking, drawn from ``seed``."""
         raise ConfigError(f"the {self.robot}'s {self.name} task takes no velocity commands")

@@ -21,7 +21,7 @@ def register(sub: Any) -> None:
     p = sub.add_parser(
         "play",
         help="steer a legged robot live in the MuJoCo viewer (keys or a gamepad), or headless "
-        "from a command timeline",
+        "from a command timeline; move the arm's goal from a goal timeline",
         description="Each control step a command (forward speed, turn rate, stop) sets the "
         "PFNN's desired future trajectory, blended from the current motion as in the original "
         "PFNN demo. In the viewer: up/W and down/S step the speed, left/A and right/D the "
@@ -29,7 +29,10 @@ def register(sub: Any) -> None:
         "viewer shortcuts stay on the same keys); a run walks one --style. --headless runs "
         "without a window: --commands FILE (JSON or CSV timeline) or a seeded random timeline "
         "(--seed S --seconds T); --video, --json and --plot keep what it did. Commands and "
-        "the timeline format: docs/commands.md.",
+        "the timeline format: docs/commands.md. The arm follows a goal that moves instead: "
+        "--goals FILE (JSON: time and x, y, z per row) or, headless, a seeded random sequence of "
+        "reachable goals (--seed S, a new one every 4 s); --json keeps, per goal, whether and "
+        "when it was reached.",
     )
     p.add_argument("--robot", choices=task_names(), default="quadruped", help="robot [quadruped]")
     p.add_argument(
@@ -55,6 +58,12 @@ def register(sub: Any) -> None:
         "--seconds",
         type=bounded(float, gt=0, le=3600),
         help="longest run [s] [headless: 20, or the timeline's end; viewer: 3600]",
+    )
+    p.add_argument(
+        "--goals",
+        type=in_file(),
+        metavar="FILE",
+        help="the arm: a goal timeline (.json) [headless: random reachable goals of --seed]",
     )
     p.add_argument("--model", type=model_file(), help="PFNN model [the robot's shipped model]")
     p.add_argument("--expert", action="store_true", help="steer the expert instead of the PFNN")
@@ -114,10 +123,18 @@ def _source(args: argparse.Namespace, stage: Any) -> tuple[Any, str]:
 
 
 def _play(args: argparse.Namespace) -> int:
-    from sim.steer import run_summary
+    from robopfnn.cli._play_goals import play_goals
+    from sim.registry import task_for
 
     if args.video and not args.headless:
         raise ConfigError("--video records a headless run: add --headless")
+    task = task_for(args.robot)
+    if task.takes_goal_moves:
+        return play_goals(args, task)
+    if args.goals is not None:
+        raise ConfigError(f"--goals moves a goal; the {args.robot} takes --commands")
+    from sim.steer import run_summary
+
     task, stage, floor = _stage(args)
     args.model = chosen_model(args.model)
     settings = task.rollout_config().settings()

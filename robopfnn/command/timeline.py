@@ -32,7 +32,9 @@ VERSION = 1
 KEYS = ("t", "vx", "vy", "yaw_rate", "style", "stop")
 
 
-def _number(path: Path, where: str, key: str, value: Any) -> float:
+def json_number(path: Path, where: str, key: str, value: Any) -> float:
+    """``value`` of ``key`` in row ``where`` of file ``path`` as a finite float; ConfigError
+    naming all three otherwise."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{path}: {where}: {key!r} must be a number, got {value!r}")
     if not math.isfinite(value):
@@ -46,9 +48,9 @@ def _row_command(path: Path, where: str, row: dict[str, Any]) -> tuple[float, Co
         raise ConfigError(f"{path}: {where}: unknown key {unknown[0]!r} (keys: {', '.join(KEYS)})")
     if "t" not in row:
         raise ConfigError(f"{path}: {where}: missing 't'")
-    t = _number(path, where, "t", row["t"])
+    t = json_number(path, where, "t", row["t"])
     vx, vy, w = (
-        _number(path, where, k, row[k]) if k in row else 0.0 for k in ("vx", "vy", "yaw_rate")
+        json_number(path, where, k, row[k]) if k in row else 0.0 for k in ("vx", "vy", "yaw_rate")
     )
     style = row.get("style")
     if style is not None and not isinstance(style, str):
@@ -107,7 +109,7 @@ def _json_rows(path: Path) -> tuple[list[tuple[str, dict[str, Any]]], float | No
             raise ConfigError(f"{path}: commands[{i}] must be an object, got {row!r}")
         rows.append((f"commands[{i}]", row))
     dur = doc.get("duration_s")
-    return rows, None if dur is None else _number(path, "top level", "duration_s", dur)
+    return rows, None if dur is None else json_number(path, "top level", "duration_s", dur)
 
 
 def read_timeline(path: str | Path, ranges: CommandRanges | None = None) -> TimelineSource:

@@ -197,6 +197,34 @@ class Expert:
         self.path = []
         self._witness_tried = False
 
+    def set_goal(
+        self,
+        goal: np.ndarray,
+        q_goal_witness: np.ndarray | None = None,
+        guide: GuideLike | None = None,
+    ) -> None:
+        """Head for a goal that moved, ``(3,)`` [m, world frame], from where the reference is.
+
+        The fallbacks start afresh (direct mode, no via points, no planned path, the witness
+        untried) and the carrot from rest; the counters of the episode (steps, fallbacks,
+        stuck steps) run on. ``q_goal_witness``: a collision-free posture at the new goal
+        ``(n,)`` [rad]; ``guide``: its route (None: the straight path).
+        """
+        self.goal = np.asarray(goal, dtype=float)
+        self.q_goal_witness = (
+            None
+            if q_goal_witness is None or len(q_goal_witness) == 0
+            else np.asarray(q_goal_witness, dtype=float)
+        )
+        self.guide = guide
+        self.speed = 0.0
+        self.mode = "direct"
+        self.waypoints = []
+        self._progress = []
+        self.path = []
+        self.plans = 0
+        self._witness_tried = False
+
     def _ee(self) -> np.ndarray:
         return self.conf.get_transform_frame_to_world(robotlib.EE_SITE, "site").translation()
 

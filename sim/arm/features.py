@@ -187,6 +187,35 @@ def goal_world(data: mujoco.MjData, spec: ArmFeatureSpec) -> np.ndarray:
     return data.site_xpos[spec.goal_site].copy()
 
 
+def place_goal(
+    model: mujoco.MjModel,
+    spec: ArmFeatureSpec,
+    goal: np.ndarray,
+    data: mujoco.MjData | None = None,
+) -> None:
+    """Put the goal site at ``goal`` ``(3,)`` [m, world frame], where :func:`goal_world` and
+    :func:`goal_offset` read it.
+
+    The goal of a robot scene is a mocap body carrying the site at its origin
+    (:func:`sim.scene.build_spec`): its model position (where a reset puts it) and every
+    keyframe's move, and in ``data`` (the running state, if given) its mocap position, with
+    the kinematics rerun so that the site is there now. A scene without that body has the site
+    in the world body: its position moves.
+    """
+    g = np.asarray(goal, dtype=float)
+    body = int(model.site_bodyid[spec.goal_site])
+    mocap = int(model.body_mocapid[body])
+    if mocap < 0:
+        model.site_pos[spec.goal_site] = g
+    else:
+        model.body_pos[body] = g
+        model.key_mpos[:, 3 * mocap : 3 * mocap + 3] = g  # (nkey, 3 nmocap)
+        if data is not None:
+            data.mocap_pos[mocap] = g
+    if data is not None:
+        mujoco.mj_kinematics(model, data)
+
+
 def goal_offset(data: mujoco.MjData, spec: ArmFeatureSpec) -> np.ndarray:
     """Goal minus end effector, in the base frame, ``(3,)`` [m]."""
     _, rot = base_frame(data, spec)

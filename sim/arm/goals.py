@@ -2,11 +2,14 @@
 
 :func:`scene_for_goal` validates a goal at the boundary: it must be three finite numbers,
 reachable by the arm (a kinematic IK solve gets the end effector within 5 mm) and outside every
-obstacle, else :class:`robopfnn.errors.ConfigError` says which.
+obstacle, else :class:`robopfnn.errors.ConfigError` says which. :func:`moved_goal` checks a
+goal that moves within a compiled scene the same way and finds its collision-free witness
+posture (``sim.arm.task.ArmStage.move_goal``).
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING
@@ -16,13 +19,15 @@ import numpy as np
 
 from robopfnn.errors import ConfigError
 from sim.arm.scenes import SceneConfig, random_scene, scene_from_seed
-from sim.scene import Scene, compile_scene
+from sim.scene import Obstacle, Scene, compile_scene
 from sim.task import DEFAULT_SCENE_SEED
 
 if TYPE_CHECKING:
     from sim.scene_file import SceneSpec
 
 DEFAULT_OBSTACLES = 4
+GOAL_CLEARANCE_M = 0.02
+"""How far a goal point must stay from every obstacle's surface [m]."""
 
 
 def default_scene(robot: str = "arm") -> Scene:
@@ -92,19 +97,96 @@ def scene_for_goal(
             "within 5 mm of it"
         )
     if seed is None and obstacles is None:
-        for i, ob in enumerate(base.obstacles):
-            d = ob.distance_to_point(g)
-            if d < 0.02:
-                where = "inside" if d < 0 else f"{d * 100:.1f} cm from"
-                raise ConfigError(
-                    f"goal {tuple(float(x) for x in g)} is {where} obstacle {i} ({ob.kind} at "
-                    f"{ob.pos}) of the default scene; pick another goal or --obstacles/--seed"
-                )
+        clash = obstacle_clash(g, base.obstacles)
+        if clash is not None:
+            i, where = clash
+            ob = base.obstacles[i]
+            raise ConfigError(
+                f"goal {tuple(float(x) for x in g)} is {where} obstacle {i} ({ob.kind} at "
+                f"{ob.pos}) of the default scene; pick another goal or --obstacles/--seed"
+            )
         return Scene(robot, base.obstacles, tuple(g), base.q_start, tuple(q_goal), None)
     n = DEFAULT_OBSTACLES if obstacles is None else obstacles
     s = 0 if seed is None else seed
     return random_scene(
         robot, np.random.default_rng(s), SceneConfig(), goal=g, q_goal=q_goal, n_obstacles=n, seed=s
+    )
+
+
+def obstacle_clash(goal: np.ndarray, obstacles: Sequence[Obstacle]) -> tuple[int, str] | None:
+    """The index of the first of ``obstacles`` nearer than :data:`GOAL_CLEARANCE_M` to
+    ``goal`` ``(3,)`` [m] and where the goal lies (``"inside"``, ``"1.2 cm from"``), or None."""
+    for i, ob in enumerate(obstacles):
+        d = ob.distance_to_point(goal)
+        if d < GOAL_CLEARANCE_M:
+            return i, "inside" if d < 0 else f"{d * 100:.1f} cm from"
+    return None
+
+
+def moved_goal(
+    model: mujoco.MjModel,
+    obstacles: Sequence[Obstacle],
+    goal: Sequence[float] | np.ndarray,
+    starts: Sequence[np.ndarray],
+    *,
+    rng: np.random.Generator | None = None,
+    restarts: int = 8,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A new goal within a compiled scene, checked as :func:`scene_for_goal` checks one, and a
+    collision-free witness posture at it.
+
+    The witness is :func:`sim.arm.expert.solve_position_ik` from each of ``starts`` (joint
+    angles ``(n,)`` [rad]) in turn, then from up to ``restarts`` random configurations
+    (:meth:`sim.arm.planner.JointPlanner.sample`): the first solution that
+    :meth:`sim.arm.planner.JointPlanner.free` accepts (no contact, every link clear of the
+    obstacles by the planner's margin). A kinematic IK from a start far from any free
+    solution ends in a colliding one; a random start finds another branch.
+
+    Args:
+        model: The compiled scene.
+        obstacles: Its obstacles.
+        goal: The new goal ``(3,)`` [m], world frame.
+        starts: Where the IK starts, in order of preference (at least one).
+        rng: Source of the random starts (default: seed 0, so a goal gets the same witness
+            every time).
+        restarts: How many random starts to try after ``starts``.
+
+    Returns:
+        The goal ``(3,)`` [m] and its witness ``(n,)`` [rad].
+
+    Raises:
+        ConfigError: naming the point: malformed, below the floor, inside or within
+            :data:`GOAL_CLEARANCE_M` of an obstacle, out of reach, or reached only in
+            postures that touch an obstacle, the floor or the arm itself.
+    """
+    from sim.arm.expert import solve_position_ik
+    from sim.arm.planner import JointPlanner
+
+    g = np.asarray(goal, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise ConfigError(f"malformed goal {goal!r}: expected three finite numbers x, y, z [m]")
+    at = f"goal ({', '.join(f'{v:g}' for v in g)})"
+    if g[2] < 0.0:
+        raise ConfigError(f"{at} is below the floor (z < 0)")
+    clash = obstacle_clash(g, obstacles)
+    if clash is not None:
+        ob = obstacles[clash[0]]
+        raise ConfigError(f"{at} is {clash[1]} obstacle {clash[0]} ({ob.kind} at {ob.pos})")
+    planner = JointPlanner(model)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    given = [np.asarray(q0, dtype=float) for q0 in starts]
+    drawn = (planner.sample(rng, given[0]) for _ in range(restarts))
+    reached = False
+    for q0 in itertools.chain(given, drawn):
+        q = solve_position_ik(model, g, q0)
+        reached |= q is not None
+        if q is not None and planner.free(q):
+            return g, q
+    if not reached:
+        raise ConfigError(f"{at} is out of the arm's reach: its end effector cannot get within "
+                          "5 mm of it")  # fmt: skip
+    raise ConfigError(
+        f"{at}: every posture found at it touches an obstacle, the floor or the arm itself"
     )
 
 
@@ -132,11 +214,9 @@ def arm_scene_from_spec(spec: SceneSpec) -> Scene:
     g = np.array([spec.goal["x"], spec.goal["y"], spec.goal["z"]])
     if g[2] < 0.0:
         raise ConfigError(f"goal: {tuple(g)} is below the floor (z < 0)")
-    for i, ob in enumerate(spec.obstacles):
-        d = ob.distance_to_point(g)
-        if d < 0.02:
-            where = "inside" if d < 0 else f"{d * 100:.1f} cm from"
-            raise ConfigError(f"goal: {tuple(float(x) for x in g)} is {where} obstacles[{i}]")
+    clash = obstacle_clash(g, spec.obstacles)
+    if clash is not None:
+        raise ConfigError(f"goal: {tuple(float(x) for x in g)} is {clash[1]} obstacles[{clash[0]}]")
     goal = (float(g[0]), float(g[1]), float(g[2]))
     model = compile_scene(Scene(spec.robot, spec.obstacles, goal, q_start))
     _start_clear(model, q_start)

@@ -57,6 +57,11 @@ class JointPlanner:
         dist, _ = link_obstacle_features(self.model, self.data, self.spec)
         return bool(dist.min() > self.cfg.margin) if dist.size else True
 
+    def sample(self, rng: np.random.Generator, rest: np.ndarray) -> np.ndarray:
+        """A random configuration ``(n,)`` [rad]: the joints that move the end effector
+        uniform over their ranges, the others (the gripper) as in ``rest``."""
+        return np.asarray(np.where(self.active, rng.uniform(self.lo, self.hi), rest))
+
     def edge_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the straight joint-space segment ``a -> b`` is free."""
         n = max(1, int(np.ceil(np.max(np.abs(b - a)) / self.cfg.resolution)))
@@ -102,7 +107,7 @@ class JointPlanner:
             if rng.random() < self.cfg.goal_bias:
                 sample = b[0][0].copy()
             else:
-                sample = np.where(self.active, rng.uniform(self.lo, self.hi), q_start)
+                sample = self.sample(rng, q_start)
             ia, _ = self._extend(a[0], a[1], sample)
             if ia < 0:
                 continue

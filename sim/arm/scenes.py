@@ -10,6 +10,7 @@ start pose or at the goal pose, or of the goal point itself.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -18,7 +19,15 @@ import numpy as np
 from robopfnn.errors import ConfigError
 from sim import robot as robotlib
 from sim.env import GeomClasses, count_contacts
-from sim.scene import GEOM_TYPE, KINDS, Obstacle, Scene, SpecFactory, default_spec_factory
+from sim.scene import (
+    GEOM_TYPE,
+    KINDS,
+    Obstacle,
+    Scene,
+    SpecFactory,
+    build_spec,
+    default_spec_factory,
+)
 
 
 @dataclass(frozen=True)
@@ -167,8 +176,14 @@ def _home_q(model: mujoco.MjModel) -> np.ndarray:
 
 
 def _draw_goal(
-    chk: _Checker, rng: np.random.Generator, cfg: SceneConfig, ee_start: np.ndarray
+    chk: _Checker,
+    rng: np.random.Generator,
+    cfg: SceneConfig,
+    ee_start: np.ndarray,
+    accept: Callable[[np.ndarray], bool] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
+    """A goal and the posture reaching it, drawn until one passes the checks (``accept``: one
+    more, on the goal ``(3,)`` [m] with the checker at the posture)."""
     m = chk.model
     jnt = m.actuator_trnid[:, 0]
     lo, hi = m.jnt_range[jnt, 0], m.jnt_range[jnt, 1]
@@ -192,6 +207,8 @@ def _draw_goal(
         if c.floor or c.self_:
             continue
         if chk.clearance(chk.classes.floor, 0.05) < cfg.clearance_m / 2:
+            continue
+        if accept is not None and not accept(ee):
             continue
         return ee, q
     raise ConfigError(f"could not draw a reachable goal in {cfg.max_tries} tries")
@@ -310,6 +327,47 @@ def random_scene(
         q_goal=() if qg is None else tuple(float(x) for x in qg),
         seed=seed,
     )
+
+
+def draw_scene_goal(
+    scene: Scene,
+    rng: np.random.Generator,
+    away_from: np.ndarray,
+    config: SceneConfig | None = None,
+    *,
+    max_travel_m: float = math.inf,
+    factory: SpecFactory | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A new goal in ``scene``, its obstacles in place, drawn as :func:`random_scene` draws
+    one (a collision-free posture's end effector, in the goal ranges, at least
+    ``min_goal_travel`` and at most ``max_travel_m`` from ``away_from`` ``(3,)`` [m]), that
+    also keeps ``clearance_m + 0.02`` between the goal point and every obstacle and
+    ``clearance_m`` between the posture and them (as :func:`random_scene` keeps its
+    obstacles from the goal).
+
+    Returns:
+        The goal ``(3,)`` [m] (rounded to 0.1 mm) and the posture ``(n,)`` [rad] reaching it.
+
+    Raises:
+        ConfigError: no such goal in ``config.max_tries`` draws.
+    """
+    cfg = config or SceneConfig()
+    chk = _Checker(build_spec(scene, (factory or default_spec_factory(scene.robot))()).compile())
+    obstacles = chk.classes.obstacle
+    chk.pose(np.asarray(scene.q_start))  # the base's place, which the goal ranges are about
+    start = np.asarray(away_from, dtype=float)
+
+    def clear(goal: np.ndarray) -> bool:
+        if np.linalg.norm(goal - start) > max_travel_m:
+            return False
+        if any(ob.distance_to_point(goal) < cfg.clearance_m + 0.02 for ob in scene.obstacles):
+            return False
+        return (
+            not obstacles.size or chk.clearance(obstacles, 2 * cfg.clearance_m) >= cfg.clearance_m
+        )
+
+    goal, q = _draw_goal(chk, rng, cfg, start, clear)
+    return np.asarray(_r3(goal)), q
 
 
 def scene_from_seed(

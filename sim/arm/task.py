@@ -4,17 +4,20 @@ Scenes from :func:`sim.arm.scenes.scene_from_seed` (3-6 obstacles, a goal with a
 witness posture); observations :class:`robopfnn.controller.ArmObservation` from
 :mod:`sim.arm.features`; the expert is the mink reacher of :mod:`sim.arm.expert`, the PFNN the
 :class:`robopfnn.controller.ArmPFNNController`; both follow the scene's obstacle-aware route
-(:class:`sim.arm.guide.GuideField`), built once per scene and shared by expert, PFNN, training rows
+(:class:`sim.arm.guide.GuideField`), built once per goal and shared by expert, PFNN, training rows
 and the video's overlay. Judge: the end effector's distance to the goal; contacts with
-obstacles, floor and itself.
+obstacles, floor and itself. The goal may move during a run (:meth:`ArmStage.move_goal`; the
+loop that follows a moving goal is :mod:`sim.arm.follow`).
 """
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Sequence
-from functools import cache, cached_property
+from dataclasses import replace
+from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import mujoco
 import numpy as np
@@ -31,7 +34,7 @@ from robopfnn.controller import (
 from robopfnn.layout import Layout
 from sim.arm import features as feats
 from sim.arm.expert import Expert, ExpertConfig, stuck_window
-from sim.arm.goals import arm_scene_from_spec, parse_goal, scene_for_goal
+from sim.arm.goals import arm_scene_from_spec, moved_goal, parse_goal, scene_for_goal
 from sim.arm.guide import GuideField
 from sim.arm.scenes import SceneConfig, scene_from_seed
 from sim.config import EpisodeSettings, Mode
@@ -99,6 +102,10 @@ class ArmExpertPolicy:
     def act(self, obs: ArmObservation) -> np.ndarray:
         return np.asarray(self.expert.step(obs.q))
 
+    def retarget(self, goal: np.ndarray, posture: np.ndarray, guide: GuideField) -> None:
+        """Head for a goal that moved (:meth:`ArmStage.move_goal`)."""
+        self.expert.set_goal(goal, posture, guide)
+
     @property
     def stuck_steps(self) -> list[int]:
         return self.expert.stuck_steps
@@ -130,9 +137,25 @@ class ArmPFNNPolicy:
     def act(self, obs: ArmObservation) -> np.ndarray:
         return np.asarray(self.controller.step(obs))
 
+    def retarget(self, goal: np.ndarray, posture: np.ndarray, guide: GuideField) -> None:
+        """Reach for a goal that moved (:meth:`ArmStage.move_goal`); the observation carries
+        the goal offset, the controller takes the new route and witness posture."""
+        self.controller.retarget(guide.future, posture)
+
+
+class GoalFollower(Protocol):
+    """A policy that follows its stage's goal when it moves."""
+
+    def retarget(self, goal: np.ndarray, posture: np.ndarray, guide: GuideField) -> None: ...
+
 
 class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
-    """The arm reach on one compiled scene."""
+    """The arm reach on one compiled scene.
+
+    The goal may move during a run (:meth:`move_goal`): ``goal``, ``scene`` (its goal and
+    witness posture), :attr:`guide`, the goal site of the model and the policies this stage
+    made (:meth:`expert`, :meth:`pfnn`) follow it.
+    """
 
     def __init__(self, task: ArmReachTask, scene: Scene, model: mujoco.MjModel) -> None:
         super().__init__(task, scene, model)
@@ -142,11 +165,57 @@ class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
         self.qpos_adr = model.jnt_qposadr[jnt].copy()
         self.dof_adr = model.jnt_dofadr[jnt].copy()
         self.goal = np.asarray(scene.goal, dtype=float)
+        self._guide: GuideField | None = None
+        self._followers: weakref.WeakSet[GoalFollower] = weakref.WeakSet()
 
-    @cached_property
+    @property
     def guide(self) -> GuideField:
-        """The scene's obstacle-aware route to the goal (built on first use)."""
-        return GuideField(self.model, self.goal)
+        """The obstacle-aware route to the goal (built on first use, anew when it moves)."""
+        if self._guide is None:
+            self._guide = GuideField(self.model, self.goal)
+        return self._guide
+
+    def checked_goal(
+        self, goal_xyz: Sequence[float] | np.ndarray, q_now: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The goal ``(3,)`` [m] a :meth:`move_goal` to ``goal_xyz`` would set and its witness
+        posture ``(n,)`` [rad], nothing moved (:func:`sim.arm.goals.moved_goal`: the IK
+        starts from ``q_now``, the arm's posture ``(n,)`` [rad] if given, the current
+        witness, the start pose, then random postures).
+
+        Raises:
+            ConfigError: as :meth:`move_goal`, but for the guide.
+        """
+        now = [] if q_now is None else [np.array(q_now, dtype=float)]
+        starts = now + [np.asarray(q) for q in (self.scene.q_goal, self.scene.q_start) if len(q)]
+        return moved_goal(self.model, self.scene.obstacles, goal_xyz, starts)
+
+    def move_goal(
+        self, goal_xyz: Sequence[float] | np.ndarray, data: mujoco.MjData | None = None
+    ) -> None:
+        """Move the goal to ``goal_xyz`` ``(3,)`` [m, world frame] during a run.
+
+        The goal is checked and given a collision-free witness posture
+        (:meth:`checked_goal`, from the arm's posture in ``data``), its guide is built
+        (about 0.1 s), and only then does anything change: ``goal``, ``scene.goal`` and
+        ``scene.q_goal``, the goal site (:func:`sim.arm.features.place_goal`; in ``data``,
+        the running state, at once) and every policy this stage made, which heads for the
+        new goal from where the arm is.
+
+        Raises:
+            ConfigError: the goal is malformed, below the floor, inside or next to an
+                obstacle, out of reach, reached only by colliding postures, or cut off from
+                the guide's open cells; the stage is left as it was.
+        """
+        goal, posture = self.checked_goal(
+            goal_xyz, None if data is None else data.qpos[self.qpos_adr]
+        )
+        guide = GuideField(self.model, goal)
+        self.goal, self._guide = goal, guide
+        self.scene = replace(self.scene, goal=_xyz(goal), q_goal=tuple(float(v) for v in posture))
+        feats.place_goal(self.model, self.spec, goal, data)
+        for follower in list(self._followers):
+            follower.retarget(goal, posture, guide)
 
     def observe(self, data: mujoco.MjData, *, full: bool = False) -> ArmObservation:
         return observe_data(self.model, data, self.spec, self.qpos_adr, self.dof_adr, full)
@@ -163,7 +232,7 @@ class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
 
     def expert(self, settings: EpisodeSettings, config: Any = None) -> ArmExpertPolicy:
         cfg: ExpertConfig | None = config
-        return ArmExpertPolicy(
+        policy = ArmExpertPolicy(
             Expert(
                 self.model,
                 self.goal,
@@ -173,11 +242,13 @@ class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
                 guide=self.guide,
             )
         )
+        self._followers.add(policy)
+        return policy
 
     def pfnn(self, model_path: Path | None = None, mode: Mode = "cubic") -> ArmPFNNPolicy:
         from sim.arm.policy import load_arm_controller
 
-        return ArmPFNNPolicy(
+        policy = ArmPFNNPolicy(
             load_arm_controller(
                 self.model,
                 model_path,
@@ -187,6 +258,8 @@ class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
                 goal_posture=np.asarray(self.scene.q_goal),
             )
         )
+        self._followers.add(policy)
+        return policy
 
     def rows(
         self,
@@ -218,8 +291,7 @@ class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
         if isinstance(ctrl, ArmPFNNController) and ctrl.builder.cfg.guide != "field":
             return None
         ee = self.model.site(EE_SITE).id
-        guide = self.guide
-        return lambda data: guide.world_route(data.site_xpos[ee])
+        return lambda data: self.guide.world_route(data.site_xpos[ee])  # the goal may move
 
 
 def episode_rows(
@@ -254,6 +326,10 @@ def episode_rows(
     return X, Y, P
 
 
+def _xyz(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 @cache
 def _arm_sizes(robot: str) -> tuple[int, int]:
     """(actuated joints, links with obstacle features) of the robot, compiled once (the
@@ -267,6 +343,7 @@ class ArmReachTask(Task[ArmObservation, ArmFeatureConfig, ExpertConfig]):
 
     robot = "arm"
     name = "reach"
+    takes_goal_moves = True
 
     def scene(self, seed: int, *, start_noise_rad: float = 0.0) -> Scene:
         return scene_from_seed(self.robot, seed, SceneConfig(start_noise_rad=start_noise_rad))
@@ -322,4 +399,3 @@ class ArmReachTask(Task[ArmObservation, ArmFeatureConfig, ExpertConfig]):
     def datagen_defaults(self) -> dict[str, float]:
         # demonstrations converge onto the goal: 6 mm, where a rollout stops at 2 cm
         return {**super().datagen_defaults(), "stop_tolerance_m": 0.006}
-

@@ -48,9 +48,11 @@ class FloorGuide(Protocol):
 class CommandGuide:
     """Commands as a floor guide.
 
-    The measured base velocity the blend starts from is the base pose's change over one
-    control step, in the base frame (what odometry gives a rig), taken when the features ask
-    for the future (once per control step).
+    The blend starts from the desired motion (:class:`robopfnn.command.trajectory.BlendConfig`
+    ``current_from``); where it is set to start from the measured one, that is the base pose's
+    change over one control step in the base frame (what odometry gives a rig), taken when the
+    features ask for the future (once per control step). The last pose seen places
+    :meth:`path` in the world.
 
     Args:
         n_future: Future samples of the PFNN input.
