@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import queue
-import time
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +23,7 @@ import numpy as np
 from robopfnn.command.command import Command
 from robopfnn.command.sources import KeyboardSource
 from sim.steer import SteerRun, measured_velocity
-
-OVERLAY_PERIOD_S = 0.25
-"""Longest time between two refreshes of the overlay's measured speed and phase [s] (wall)."""
+from sim.viewer import OVERLAY_PERIOD_S, LiveWindow
 
 SPEED_TAU_S = 0.5
 """Time constant of the overlay's measured speed [s]: about a gait cycle, so that the sway
@@ -82,29 +79,21 @@ class ViewerSession:
         self.keyboard = keyboard
         self.base_body = base_body
         self.policy = policy
-        self.realtime = realtime
-        self._launch = launch
         self._keys: queue.SimpleQueue[int] = queue.SimpleQueue()
-        self.handle: Any = None
+        self.window = LiveWindow(realtime, launch, overlay_period_s, self._keys.put)
         self.cmd = Command(stop=True)
-        self.late_steps = 0
-        self.overlay_period_s = overlay_period_s
-        self._t0 = 0.0
-        self._sim0 = 0.0
-        self._shown: tuple[Any, ...] | None = None
-        self._shown_at = -math.inf
         self.speed = np.zeros(3)
         """The base's velocity (forward, left, yaw rate), low-passed over ``SPEED_TAU_S``."""
         self._speed_t: float | None = None
 
-    def _open(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        launch = self._launch
-        if launch is None:
-            import mujoco.viewer
+    @property
+    def handle(self) -> Any:
+        """The viewer's handle (None until the first frame)."""
+        return self.window.handle
 
-            launch = mujoco.viewer.launch_passive
-        self.handle = launch(model, data, key_callback=self._keys.put)
-        self._t0, self._sim0 = time.perf_counter(), float(data.time)
+    @property
+    def late_steps(self) -> int:
+        return self.window.late_steps
 
     def command(self, cmd: Command) -> None:
         self.cmd = cmd
@@ -118,14 +107,12 @@ class ViewerSession:
                 return
 
     def frame(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        if self.handle is None:
-            self._open(model, data)
+        self.window.open(model, data)
         self.take_keys()
         self._measure(data)
-        self._show_overlay(data)
-        self.handle.sync()
-        if self.realtime:
-            self._pace(float(data.time))
+        self.window.show((self.cmd, self.keyboard.message), self._overlay)
+        self.window.sync()
+        self.window.pace(float(data.time))
 
     def _measure(self, data: mujoco.MjData) -> None:
         v = np.asarray(base_velocity(data, self.base_body))
@@ -136,41 +123,16 @@ class ViewerSession:
             self.speed += (1.0 - math.exp(-(t - self._speed_t) / SPEED_TAU_S)) * (v - self.speed)
         self._speed_t = t
 
-    def _show_overlay(self, data: mujoco.MjData) -> None:
-        """Hand the overlay to the viewer when the command, style or key word changed, else
-        once ``overlay_period_s`` has passed.
-
-        ``set_texts`` waits until the render thread has taken the previous text, once a frame:
-        handing it over every step would hold the loop to the render rate (slow motion where a
-        frame takes longer than a step, as under software GL). It is not called under
-        ``handle.lock()``: the render thread takes that lock before it takes the text, so the
-        wait would never end.
-        """
-        shown = (self.cmd, self.keyboard.message)
-        if shown == self._shown and time.perf_counter() - self._shown_at < self.overlay_period_s:
-            return
+    def _overlay(self) -> tuple[str, str]:
         phase = float(getattr(self.policy, "phase", math.nan))
         speed = (float(self.speed[0]), float(self.speed[1]), float(self.speed[2]))
-        texts = overlay_lines(self.cmd, speed, phase, self.cmd.style,
-                              self.keyboard.message)  # fmt: skip
-        self.handle.set_texts((None, None, *texts))
-        self._shown, self._shown_at = shown, time.perf_counter()
-
-    def _pace(self, sim_time: float) -> None:
-        if sim_time < self._sim0:  # a reset
-            self._t0, self._sim0 = time.perf_counter(), sim_time
-        ahead = (sim_time - self._sim0) - (time.perf_counter() - self._t0)
-        if ahead > 0:
-            time.sleep(ahead)
-        elif ahead < -0.05:
-            self.late_steps += 1
+        return overlay_lines(self.cmd, speed, phase, self.cmd.style, self.keyboard.message)
 
     def running(self) -> bool:
-        return self.handle is None or bool(self.handle.is_running())
+        return self.window.running()
 
     def close(self) -> None:
-        if self.handle is not None:
-            self.handle.close()
+        self.window.close()
 
 
 def run_trace(

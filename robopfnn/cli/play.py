@@ -30,9 +30,10 @@ def register(sub: Any) -> None:
         "without a window: --commands FILE (JSON or CSV timeline) or a seeded random timeline "
         "(--seed S --seconds T); --video, --json and --plot keep what it did. Commands and "
         "the timeline format: docs/commands.md. The arm follows a goal that moves instead: "
-        "--goals FILE (JSON: time and x, y, z per row) or, headless, a seeded random sequence of "
-        "reachable goals (--seed S, a new one every 4 s); --json keeps, per goal, whether and "
-        "when it was reached.",
+        "--goals FILE (JSON: time and x, y, z per row), headless a seeded random sequence of "
+        "reachable goals (--seed S, a new one every 4 s), in the viewer the green ball, moved "
+        "with the mouse (double-click it, then Ctrl+right-drag); --json keeps, per goal, "
+        "whether and when it was reached.",
     )
     p.add_argument("--robot", choices=task_names(), default="quadruped", help="robot [quadruped]")
     p.add_argument(
@@ -59,12 +60,8 @@ def register(sub: Any) -> None:
         type=bounded(float, gt=0, le=3600),
         help="longest run [s] [headless: 20, or the timeline's end; viewer: 3600]",
     )
-    p.add_argument(
-        "--goals",
-        type=in_file(),
-        metavar="FILE",
-        help="the arm: a goal timeline (.json) [headless: random reachable goals of --seed]",
-    )
+    p.add_argument("--goals", type=in_file(), metavar="FILE", help="the arm: a goal timeline "
+                   "(.json) [headless: random goals of --seed; viewer: drag it]")  # fmt: skip
     p.add_argument("--model", type=model_file(), help="PFNN model [the robot's shipped model]")
     p.add_argument("--expert", action="store_true", help="steer the expert instead of the PFNN")
     p.add_argument(

@@ -197,7 +197,7 @@ class ArmStage(Stage[ArmObservation, ArmFeatureConfig, ExpertConfig]):
 
         The goal is checked and given a collision-free witness posture
         (:meth:`checked_goal`, from the arm's posture in ``data``), its guide is built
-        (about 0.1 s), and only then does anything change: ``goal``, ``scene.goal`` and
+        (40-90 ms), and only then does anything change: ``goal``, ``scene.goal`` and
         ``scene.q_goal``, the goal site (:func:`sim.arm.features.place_goal`; in ``data``,
         the running state, at once) and every policy this stage made, which heads for the
         new goal from where the arm is.

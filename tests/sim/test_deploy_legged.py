@@ -5,6 +5,7 @@ deploy of the quadruped PFNN on the physics rig through the bus."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -116,12 +117,13 @@ def test_odometry_follows_the_simulated_walk() -> None:
     assert worst["z"] < 0.01
 
 
-def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
-    """The quadruped PFNN through dynamixel-sdk, the streaming loop and the OpenCR's IMU on
-    the bus of a physics rig: it walks, its estimate follows the simulated trunk."""
-    scene = TASK.scene(SEED)
+def _rig_deploy(scene: Any, slump_s: float = 0.0) -> tuple[Any, ...]:
+    """A physics rig of ``scene`` with the OpenCR on its bus (the plant first left limp for
+    ``slump_s``), the bus opened to it, and the shipped PFNN's deploy source with its stand-up:
+    ``(plant, rig, bus, stage, base state, stand-up, source)``."""
     plant = physics_plant(scene)
-    plant.advance(3.0)  # as a rig stands before deploy starts: servos limp, the robot slumps
+    if slump_s:
+        plant.advance(slump_s)  # as a rig stands before deploy starts: servos limp, it slumps
     servo_map = load_servo_map(models_xml.servos_toml("quadruped"))
     rig = MockRig.from_servo_map(servo_map, MockRigConfig(baudrate=servo_map.baudrate),
                                  plant=plant, devices=[VirtualOpenCR(source=plant.imu)])
@@ -132,6 +134,14 @@ def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
     stand = StandUp(np.asarray(scene.q_start), 0.02)
     source = PFNNTargetSource(stage, policy, base_state=base, stand_up=stand)
     bus = Bus(open_port(rig.port_path, servo_map.baudrate, 20.0), servo_map)
+    return plant, rig, bus, stage, base, stand, source
+
+
+def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
+    """The quadruped PFNN through dynamixel-sdk, the streaming loop and the OpenCR's IMU on
+    the bus of a physics rig: it walks, its estimate follows the simulated trunk."""
+    scene = TASK.scene(SEED)
+    plant, rig, bus, stage, base, stand, source = _rig_deploy(scene, slump_s=3.0)
     slumped = plant.base_pose()[0][2]
     try:
         bus.verify()
@@ -218,16 +228,7 @@ def test_a_silent_command_source_stops_the_robot_on_the_physics_rig(tmp_path: Pa
     source goes silent, 0.3 s later the watchdog's stop reaches the PFNN's trajectory input and
     the trunk comes to rest, standing."""
     scene = TASK.command_scene(0)
-    plant = physics_plant(scene)
-    servo_map = load_servo_map(models_xml.servos_toml("quadruped"))
-    rig = MockRig.from_servo_map(servo_map, MockRigConfig(baudrate=servo_map.baudrate),
-                                 plant=plant, devices=[VirtualOpenCR(source=plant.imu)])
-    rig.start()
-    stage = TASK.stage(scene)
-    policy = stage.pfnn()
-    base = imu_odometry(stage, policy)
-    stand = StandUp(np.asarray(scene.q_start), 0.02)
-    inner = PFNNTargetSource(stage, policy, base_state=base, stand_up=stand)
+    plant, rig, bus, stage, base, stand, inner = _rig_deploy(scene)
     source = CommandedTargetSource(inner, _SilentAfter(Command(0.15, 0.0, 0.0), 2.0),
                                    CommandWatchdog(0.3), 0.02)
     where: list[np.ndarray] = []
@@ -236,7 +237,6 @@ def test_a_silent_command_source_stops_the_robot_on_the_physics_rig(tmp_path: Pa
         where.append(plant.base_pose()[0].copy())
         return source(q, dq)
 
-    bus = Bus(open_port(rig.port_path, servo_map.baudrate, 20.0), servo_map)
     try:
         bus.verify()
         base.imu = oc.OpenCRImu(bus)

@@ -194,7 +194,7 @@ def test_headless_play_on_a_timeline_file(tmp_path: Path) -> None:
     ("argv", "says"),
     [
         (["--headless", "--commands", "keyboard"], "needs the viewer"),
-        (["--robot", "arm", "--headless"], "takes no velocity commands"),
+        (["--robot", "arm", "--headless", "--commands", "walk.json"], "takes no velocity commands"),
         (["--video", "x.mp4"], "headless"),
     ],
 )
