@@ -17,7 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 REPO = Path(__file__).resolve().parents[1]
 SHARED_MOCAP = REPO.parent / "shared" / "mocap"
 PINS_FILE = Path(__file__).with_name("pins.json")
-"""Each pin's exact outcome and the package versions it was taken under."""
+"""Each pin's exact outcome and the package versions and CPU it was taken under."""
 
 PIN_PACKAGES = ("mujoco", "numpy")
 """The packages a closed-loop outcome depends on to the step, unless a pin names others."""
@@ -39,8 +39,23 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
+def host_cpu() -> str:
+    """The CPU as LLVM names it (``znver4``, ``znver5``, ``sapphirerapids``...): numba compiles
+    the legged features' kernels for it and numpy picks its SIMD paths by its features, so a
+    closed loop's last bits, and after hundreds of steps its outcome, depend on it (the
+    shipped quadruped's walk on scene 1,000,017: 1,014 steps on one AMD EPYC generation, 924 on
+    the next, same packages)."""
+    try:
+        import llvmlite.binding as llvm
+    except ImportError:
+        import platform
+
+        return platform.machine()
+    return str(llvm.get_host_cpu_name())
+
+
 def _versions(packages: Sequence[str]) -> dict[str, str]:
-    return {p: version(p) for p in packages}
+    return {**{p: version(p) for p in packages}, "cpu": host_cpu()}
 
 
 def _fmt(versions: Mapping[str, str]) -> str:
@@ -49,9 +64,10 @@ def _fmt(versions: Mapping[str, str]) -> str:
 
 @dataclass
 class PinBook:
-    """The pins of ``tests/pins.json``: an outcome is held exactly under the versions it was
-    taken with, and within stated bands under any other (success and the like exactly, counts
-    and distances within ``band``), with the difference named in the run's summary."""
+    """The pins of ``tests/pins.json``: an outcome is held exactly under the versions and on the
+    CPU (:func:`host_cpu`) it was taken with, and within stated bands under any other (success
+    and the like exactly, counts and distances within ``band``), with the difference named in
+    the run's summary."""
 
     data: dict[str, Any]
     update: bool

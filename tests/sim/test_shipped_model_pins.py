@@ -3,8 +3,9 @@
 The figures are those ``robopfnn evaluate`` reports for these seeds (for the arm two successes
 and a failure), so a refactoring of the rollout, the task seam or the controller that changes any
 episode shows here, not only in a full evaluation. A closed loop is chaotic: a new MuJoCo or numpy
-release moves an episode by a few steps, so each outcome is held exactly only under the versions
-it was taken with (``tests/pins.json``) and within the bands below under any other.
+release moves an episode by a few steps, and so does another CPU generation, so each outcome is
+held exactly only under the versions and on the CPU it was taken with (``tests/pins.json``) and
+within the bands below under any other.
 """
 
 from __future__ import annotations
