@@ -83,9 +83,9 @@ class _RegisterImu:
 
 
 def test_odometry_follows_the_simulated_walk() -> None:
-    """The PFNN walks the scene in physics for 3 s; the driver, fed the measured joints and
+    """The PFNN walks the scene in physics to its goal; the driver, fed the measured joints and
     the IMU's registers, matches the trunk: attitude and gyro to register resolution, the
-    position within 8 cm of the more than 0.3 m walked."""
+    position within 10 % of the distance walked."""
     scene = TASK.scene(SEED)
     stage = TASK.stage(scene)
     policy = stage.pfnn()
@@ -110,9 +110,11 @@ def test_odometry_follows_the_simulated_walk() -> None:
     assert walked > 0.3
     assert worst["att"] < 1.5 * np.sqrt(3) * oc.RPY_UNIT_RAD
     assert worst["gyro"] <= oc.GYRO_UNIT_RAD_S / 2 + 1e-12
-    # 5.6 cm measured: the simulated feet slip (their contact points move 7.5 cm/s on
-    # average while in contact); an odometry that stood still would be off by the 0.3 m+
-    assert worst["pos"] < 0.08
+    # the simulated feet slip (their contact points move 7.5 cm/s on average while in
+    # contact): 12.5 cm of the 2.31 m walked measured with the model that follows routes and
+    # commands, 5.6 cm with the route-only one; an odometry that stood still would be off by
+    # all of it
+    assert worst["pos"] < 0.1 * walked
     # the height from the stance feet on the floor: their penetration and the band
     assert worst["z"] < 0.01
 
