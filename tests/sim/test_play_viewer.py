@@ -252,6 +252,21 @@ def _start_play(display: str, out: Path, log: Path) -> subprocess.Popen[str]:
                                 stdout=subprocess.PIPE, stderr=err, text=True)  # fmt: skip
 
 
+def _finish(play: subprocess.Popen[str], out: Path, timeout_s: float) -> str:
+    """``play``'s stdout once it has written its JSON and exited; a process still tearing
+    its window down 15 s after the JSON (seen under load: GLFW's teardown hangs, as it may
+    crash) is killed."""
+    deadline = time.monotonic() + timeout_s
+    while play.poll() is None and not out.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    try:
+        stdout, _ = play.communicate(timeout=15.0)
+    except subprocess.TimeoutExpired:
+        play.kill()
+        stdout, _ = play.communicate()
+    return stdout
+
+
 def _steady(trace: dict[str, list[Any]], key: str, t0: float, t1: float) -> float:
     pairs = zip(trace["t"], trace[key], strict=True)
     vals = [v for t, v in pairs if t0 <= t < t1 and v is not None]
@@ -278,14 +293,15 @@ def test_keys_in_the_viewer_walk_the_robot_and_show_on_its_overlay(
         )
         time.sleep(2.0)  # the robot walks off
         after = _screenshot(display, window)
-        stdout, _ = play.communicate(timeout=60 + 4 * SECONDS)
+        stdout = _finish(play, out, 60 + 4 * SECONDS)
     finally:
         if play.poll() is None:
             play.kill()
             play.wait()
     iio.imwrite(tmp_path / "viewer_after_keys.png", after)
-    # the viewer may crash as it closes (seen: SIGSEGV in GLFW's teardown, after the JSON and
-    # the summary line are written); a Python error exits 1 or 2 and fails here
+    # the viewer may crash or hang as it closes (seen: SIGSEGV in GLFW's teardown, after the
+    # JSON and the summary line are written; killed above); a Python error exits 1 or 2 and
+    # fails here
     assert play.returncode == 0 or play.returncode < 0, log.read_text()[-2000:]
     assert stdout.startswith("play: "), (stdout, log.read_text()[-2000:])
     summary = json.loads(out.read_text())
