@@ -140,7 +140,8 @@ def run_commands(
     Args:
         stage: The legged stage; it is steered by a fresh command guide for the run (and
             back on its route after it).
-        policy: Made after... any time: the stage's guide is swapped in before it acts.
+        policy: The stage's PFNN or expert policy, made before or after: both ask the stage
+            for its guide each step, and the run's guide is swapped in before the first.
         source: The commands.
         settings: Control period and the task's episode settings.
         seconds: Longest run [s] (a timeline's end stops it sooner).
