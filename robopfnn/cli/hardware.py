@@ -108,15 +108,19 @@ class DeployFlags:
 
     Attributes:
         rate: Control rate [Hz]; None: the model's (100 Hz for a trajectory).
-        max_step: Largest change of a joint command per tick [rad].
+        max_step: Largest change of a joint command per tick [rad]; None: 0.05 rad, or for a
+            legged robot its slowest servo's no-load speed over one tick (a gait's joints move
+            near it: at 0.05 rad the quadruped followed commands 2.5x worse).
         max_seconds: Time limit [s].
     """
 
     rate: float | None = param(
         None, "control rate [Hz] (default: the PFNN model's control rate with --goal or "
         "--scene-seed, 100 Hz with --trajectory)", gt=0, le=1000)
-    max_step: float = param(0.05, "max change of a joint command per tick [rad]", gt=0,
-                            le=3.2)
+    max_step: float | None = param(
+        None, "max change of a joint command per tick [rad] (default: 0.05; a legged robot: "
+        "its slowest servo's no-load speed over one tick, e.g. 0.12 for the quadruped at 50 Hz)",
+        gt=0, le=3.2)
     max_seconds: float = param(60.0, "stop after this long [s]", gt=0, le=86_400)
 
     def __post_init__(self) -> None:
@@ -785,6 +789,21 @@ def _deploy_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFl
     return source, rate, what, scene
 
 
+DEFAULT_MAX_STEP_RAD = 0.05
+"""``deploy``'s step limit per tick where the robot is not legged [rad]."""
+
+
+def _max_step(given: float | None, servo_map: ServoMap, rate_hz: float) -> float:
+    """The stream's step limit per tick [rad]: ``given``, else for a legged robot its slowest
+    servo's no-load speed over one tick, else :data:`DEFAULT_MAX_STEP_RAD`."""
+    if given is not None:
+        return given
+    if not _floating(servo_map.robot):
+        return DEFAULT_MAX_STEP_RAD
+    speed = min(e.spec.no_load_speed_rad_s for e in servo_map.servos)
+    return float(speed / rate_hz)
+
+
 def _commanded_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFlags
                       ) -> tuple[Any, float, str, Scene]:  # fmt: skip
     """The PFNN source steered by ``--commands`` (:class:`sim.deploy.CommandedTargetSource`),
@@ -843,7 +862,8 @@ def _stream(args: argparse.Namespace, measured: Any, source: Any, servo_map: Ser
             bus.verify()
             _connect_imu(source, bus, args.imu_id)
             limits = bus.configure()
-            cfg = StreamConfig(rate_hz=rate, max_step_rad=dflags.max_step, max_ticks=max_ticks,
+            step = _max_step(dflags.max_step, servo_map, rate)
+            cfg = StreamConfig(rate_hz=rate, max_step_rad=step, max_ticks=max_ticks,
                                predict_delay=controller)
             log.info("deploying %s to %s on %s", what, args.robot, port_name)
             result = Streamer(bus, cfg, args.log, limits, meta={
