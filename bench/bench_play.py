@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from contextlib import nullcontext
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
+from hil_harness import cpu_model  # beside this script
 
 from robopfnn.command.sources import KEY_LEFT, KEY_RIGHT, KEY_SPACE, KEY_UP, KeyboardSource
 from sim.play import ViewerSession
@@ -97,15 +97,6 @@ def run(robot: str, seconds: float, expert: bool, clock: str) -> dict[str, Any]:
     }
 
 
-def _cpu() -> str:
-    try:
-        for line in open("/proc/cpuinfo", encoding="utf-8"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -117,7 +108,7 @@ def main() -> None:
     import mujoco
 
     res = run(args.robot, args.seconds, args.expert, args.clock)
-    res.update(cpu=_cpu(), mujoco=mujoco.__version__, numpy=np.__version__,
+    res.update(cpu=cpu_model(), mujoco=mujoco.__version__, numpy=np.__version__,
                omp_threads=os.environ.get("OMP_NUM_THREADS"))  # fmt: skip
     print(json.dumps(res, indent=1))
 

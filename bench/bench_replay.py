@@ -21,6 +21,8 @@ import platform
 import time
 from pathlib import Path
 
+from hil_harness import cpu_model  # beside this script
+
 from robopfnn.cli.replay import crop, joint_speeds
 from robopfnn.motion.labelling import label_file
 from sim.replay import collision
@@ -56,22 +58,11 @@ def _round(v: object) -> object:
     return round(v, 4) if isinstance(v, float) else v
 
 
-def _cpu_model() -> str:
-    """The CPU's model name (Linux), else what :mod:`platform` knows."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="timing runs per clip")
     args = parser.parse_args()
-    print(json.dumps({"machine": _cpu_model(), "cpus": os.cpu_count(),
+    print(json.dumps({"machine": cpu_model(), "cpus": os.cpu_count(),
                       "load_avg_1min": round(os.getloadavg()[0], 2),
                       "omp_threads": os.environ.get("OMP_NUM_THREADS"),
                       "python": platform.python_version()}), flush=True)  # fmt: skip

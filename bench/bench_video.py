@@ -43,6 +43,8 @@ from typing import Any
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from hil_harness import cpu_model  # beside this script
+
 from sim.render import VideoQuality
 
 QUALITY = {
@@ -68,17 +70,6 @@ ENCODERS = {
     "CRF 23, superfast": VideoQuality(preset="superfast"),
     "CRF 23, ultrafast": VideoQuality(preset="ultrafast"),
 }
-
-
-def _cpu_model() -> str:
-    """The CPU's model name (Linux), else what :mod:`platform` knows."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def run_case(case: str, robot: str, seed: int, out: Path) -> dict[str, Any]:
@@ -224,7 +215,7 @@ def main() -> None:
     cases = [c for c in args.cases.split(",") if c]
     if unknown := set(cases) - set(CASES):
         ap.error(f"unknown cases {sorted(unknown)}; known: {', '.join(CASES)}")
-    env = {"machine": _cpu_model(), "cpus": os.cpu_count(), "mujoco": mujoco.__version__,
+    env = {"machine": cpu_model(), "cpus": os.cpu_count(), "mujoco": mujoco.__version__,
            "python": platform.python_version(), "robot": args.robot, "seed": args.seed,
            "mujoco_gl": os.environ["MUJOCO_GL"],
            "load_avg_1min_before": round(os.getloadavg()[0], 2)}  # fmt: skip

@@ -55,6 +55,17 @@ def deploy_on_rig(robot: str, seed: int, out: Path, rig_args: list[str],
     return dict(json.loads(summary_path.read_text())), proc.returncode, wall
 
 
+def cpu_model() -> str:
+    """The CPU's model name (Linux), else what :mod:`platform` knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine() -> dict[str, Any]:
     """The machine a bench ran on."""
     return {"platform": platform.platform(), "python": platform.python_version(),

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from robopfnn.command.timeline import json_number
+from robopfnn.command.timeline import json_number, write_json_document
 from robopfnn.errors import ConfigError
 
 FORMAT = "robopfnn-goals"
@@ -155,9 +155,4 @@ def goal_timeline_to_json(src: GoalTimeline) -> dict[str, Any]:
 
 def write_goal_timeline(src: GoalTimeline, path: str | Path) -> Path:
     """Write ``src`` as JSON to ``path``; returns the path."""
-    p = Path(path)
-    if p.suffix.lower() != ".json":
-        raise ConfigError(f"{p}: a goal timeline is written as .json")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(goal_timeline_to_json(src), indent=1) + "\n")
-    return p
+    return write_json_document(goal_timeline_to_json(src), path, "a goal timeline")

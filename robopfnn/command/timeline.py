@@ -150,9 +150,15 @@ def timeline_to_json(src: TimelineSource) -> dict[str, Any]:
 def write_timeline(src: TimelineSource, path: str | Path) -> Path:
     """Write ``src`` as JSON to ``path`` (``.json``: the format that holds the duration);
     returns the path."""
+    return write_json_document(timeline_to_json(src), path, "a timeline (it holds the duration)")
+
+
+def write_json_document(doc: dict[str, Any], path: str | Path, what: str) -> Path:
+    """Write ``doc`` as indented JSON to ``path``, which must end in ``.json`` (``what`` names
+    the document in the refusal); returns the path."""
     p = Path(path)
     if p.suffix.lower() != ".json":
-        raise ConfigError(f"{p}: a timeline is written as .json (it holds the duration)")
+        raise ConfigError(f"{p}: {what} is written as .json")
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(timeline_to_json(src), indent=1) + "\n")
+    p.write_text(json.dumps(doc, indent=1) + "\n")
     return p
