@@ -32,6 +32,10 @@ from sim.rollout import run_episode
 
 TASK = task_for("quadruped")
 SEED = 1_000_000
+# the streaming loop's software watchdog for the physics-rig deploys: a tick waits on the rig's
+# reply, and the rig steps the physics first, so on a loaded two-core machine one tick took
+# 0.67 s; the watchdog itself is tested in tests/hardware/test_stream.py
+WATCHDOG_S = 5.0
 
 
 def _walked_plant(steps: int = 40):
@@ -150,7 +154,8 @@ def test_a_short_legged_deploy_on_the_physics_rig(tmp_path: Path) -> None:
         base.imu = oc.OpenCRImu(bus)
         base.imu.verify()
         limits = bus.configure()
-        cfg = StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=stand.ticks + 100)
+        cfg = StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=stand.ticks + 100,
+                           watchdog_s=WATCHDOG_S)
         streamer = Streamer(bus, cfg, tmp_path / "log.csv", limits)
         result = streamer.run(source)
         true = plant.base_pose()[0]
@@ -243,7 +248,8 @@ def test_a_silent_command_source_stops_the_robot_on_the_physics_rig(tmp_path: Pa
         bus.verify()
         base.imu = oc.OpenCRImu(bus)
         limits = bus.configure()
-        cfg = StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=stand.ticks + 225)
+        cfg = StreamConfig(rate_hz=50, max_step_rad=0.12, max_ticks=stand.ticks + 225,
+                           watchdog_s=WATCHDOG_S)
         result = Streamer(bus, cfg, tmp_path / "log.csv", limits).run(traced)
     finally:
         bus.close()
