@@ -7,18 +7,21 @@ uniform over its workspace (a cylinder shell round the base: radius 0.12-0.32 m,
 directions at 1.5-4 m from the start. Obstacles (arm 3-6, legged 3-5) are drawn round the given
 start and goal by the CLI's own path (``Task.scene_for_goal``, as ``rollout --goal G
 --obstacles K --seed S``). A goal the task refuses (out of reach, no route) is counted and
-replaced by the next draw. Then the PFNN and the expert drive each scene in physics; reports
-success rates, the PFNN's share of the expert's, and the refusals, as JSON.
+replaced by the next seed's draw (:meth:`sim.task.Task.user_goal_scene`). Then the PFNN and
+the expert drive each scene in physics; reports success rates, the PFNN's share of the
+expert's, and the refusals, as JSON.
 
     python bench/bench_user_goals.py [--robots arm,quadruped,biped] [--scenes 30]
-        [--json out.json]
+        [--first 3000000] [--json out.json]
+
+``--first`` moves the stream (validation of a model in the making: seeds of its own, e.g.
+4,000,000; the held-out seeds from 3,000,000 decide).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import time
@@ -27,6 +30,7 @@ from typing import Any
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
+from hil_harness import cpu_model  # beside this script
 
 from robopfnn.errors import ConfigError
 from sim.registry import task_for
@@ -35,39 +39,29 @@ from sim.rollout import run_episode
 SEED_BASE = 3_000_000
 
 
-def _goal_text(robot: str, rng: np.random.Generator) -> str:
-    """A user's goal: the arm's uniform in its workspace shell, a legged robot's at 1.5-4 m."""
-    ang = rng.uniform(-math.pi, math.pi)
-    if robot == "arm":
-        r = math.sqrt(rng.uniform(0.12**2, 0.32**2))  # uniform over the shell's area
-        z = rng.uniform(0.06, 0.35)
-        return f"{r * math.cos(ang):.4f},{r * math.sin(ang):.4f},{z:.4f}"
-    d = math.sqrt(rng.uniform(1.5**2, 4.0**2))
-    return f"{d * math.cos(ang):.4f},{d * math.sin(ang):.4f}"
-
-
-def _scenes(robot: str, n: int) -> tuple[list[tuple[int, str, Any]], list[dict[str, Any]]]:
-    """``n`` accepted user scenes ``(seed, goal, scene)`` and the refused draws."""
+def _scenes(
+    robot: str, n: int, first: int
+) -> tuple[list[tuple[int, str, Any]], list[dict[str, Any]]]:
+    """``n`` accepted user scenes ``(seed, goal, scene)`` from seed ``first`` on (one draw per
+    seed, :meth:`sim.task.Task.user_goal_scene`) and the refused seeds."""
     task = task_for(robot)
-    lo, hi = (3, 6) if robot == "arm" else (3, 5)
     scenes, refused = [], []
-    seed = SEED_BASE
+    seed = first
     while len(scenes) < n:
-        rng = np.random.default_rng([seed, 7])
-        goal, k = _goal_text(robot, rng), int(rng.integers(lo, hi + 1))
         try:
-            scenes.append((seed, goal, task.scene_for_goal(goal, k, seed)))
+            scene = task.user_goal_scene(seed, attempts=1)
+            scenes.append((seed, ",".join(f"{v:.4f}" for v in scene.goal), scene))
         except ConfigError as exc:
-            refused.append({"seed": seed, "goal": goal, "obstacles": k, "why": str(exc)})
+            refused.append({"seed": seed, "why": str(exc)})
         seed += 1
     return scenes, refused
 
 
-def bench_robot(robot: str, n: int) -> dict[str, Any]:
+def bench_robot(robot: str, n: int, first: int = SEED_BASE) -> dict[str, Any]:
     task = task_for(robot)
     cfg = task.rollout_config()
     t0 = time.perf_counter()
-    scenes, refused = _scenes(robot, n)
+    scenes, refused = _scenes(robot, n, first)
     rows = []
     for seed, goal, scene in scenes:
         stage = task.stage(scene)
@@ -96,34 +90,29 @@ def bench_robot(robot: str, n: int) -> dict[str, Any]:
     }
 
 
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", default="arm,quadruped,biped")
     ap.add_argument("--scenes", type=int, default=30)
+    ap.add_argument(
+        "--first",
+        type=int,
+        default=SEED_BASE,
+        help="first seed (default: the held-out user-goal seeds)",
+    )
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     import mujoco
 
     machine = {
-        "cpu": _cpu_name(),
+        "cpu": cpu_model(),
         "python": platform.python_version(),
         "mujoco": mujoco.__version__,
         "numpy": np.__version__,
     }
     out = {
         "machine": machine,
-        "robots": [bench_robot(r, args.scenes) for r in args.robots.split(",")],
+        "robots": [bench_robot(r, args.scenes, args.first) for r in args.robots.split(",")],
     }
     for r in out["robots"]:
         print(f"{r['robot']}: PFNN {r['pfnn_success'] * 100:.0f} %, expert "

@@ -173,6 +173,15 @@ class DatagenConfig:
         le=1,
     )
     command_seconds: float = param(20.0, "length of a command episode [s]", gt=1, le=600)
+    user_goal_share: float = param(
+        0.0,
+        "share of the episodes whose goal is drawn as a user gives one (uniform over the "
+        "task's goal region, obstacles drawn round it: Task.user_goal_scene) instead of the "
+        "task's own scene of the seed",
+        ge=0,
+        le=1,
+    )
+
     scene: str | None = None
     """A scene file, or a folder of them: the episodes run on these scenes (seed ``seed + k``
     on file ``k`` modulo their number, in name order; the seeds draw the action noise and

@@ -107,6 +107,8 @@ def run_datagen_episode(seed: int, cfg: DatagenConfig) -> EpisodeOutcome:
         outcome.summary["style"] = style
     if commanded:
         outcome.summary["commands"] = True
+    elif cfg.scene is None and is_user_goal_episode(cfg, seed):
+        outcome.summary["user_goal"] = True
     if dynamics is not None:
         outcome.summary["dynamics"] = dynamics
     return outcome
@@ -117,6 +119,14 @@ def is_command_episode(cfg: DatagenConfig, seed: int) -> bool:
     episodes, drawn by seed)."""
     return cfg.command_share > 0 and bool(
         np.random.default_rng([seed, 3]).random() < cfg.command_share
+    )
+
+
+def is_user_goal_episode(cfg: DatagenConfig, seed: int) -> bool:
+    """Whether episode ``seed`` runs on a user's goal (a share ``cfg.user_goal_share`` of the
+    episodes, drawn by seed; :meth:`sim.task.Task.user_goal_scene`)."""
+    return cfg.user_goal_share > 0 and bool(
+        np.random.default_rng([seed, 5]).random() < cfg.user_goal_share
     )
 
 
@@ -140,6 +150,8 @@ def episode_scene(task: Task[Any, Any, Any], cfg: DatagenConfig, seed: int) -> S
     """The scene of episode ``seed``: the task's scene of that seed, or, with ``cfg.scene``,
     the user's course (its files in turn)."""
     if cfg.scene is None:
+        if is_user_goal_episode(cfg, seed):
+            return task.user_goal_scene(seed)
         return task.scene(seed, start_noise_rad=cfg.start_noise_rad)
     course = course_scenes(cfg.scene)
     return course[(seed - cfg.seed) % len(course)]

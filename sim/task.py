@@ -302,6 +302,8 @@ class Task(ABC, Generic[ObsT, FeatT, ExpT]):
         filled = {k: v for k, v in given.items() if getattr(cfg, k) is None}
         if cfg.randomize_dynamics and self.dynamics_ranges() is None:
             raise ConfigError(f"the {self.robot}'s {self.name} task has no dynamics randomisation")
+        if cfg.user_goal_share and cfg.scene is not None:
+            raise ConfigError("--user-goal-share draws its own scenes: give it or --scene")
         if cfg.command_share and not self.takes_commands:
             raise ConfigError(f"the {self.robot}'s {self.name} task takes no velocity commands")
         if cfg.handover_model is not None and cfg.aggregation not in self.aggregations:
@@ -358,6 +360,39 @@ class Task(ABC, Generic[ObsT, FeatT, ExpT]):
             f"the {self.robot}'s {self.name} task takes no --goal or --obstacles: its scenes "
             "are drawn from a seed (the scenes datagen and evaluate use)"
         )
+
+    user_goal_obstacles: ClassVar[tuple[int, int]] = (3, 6)
+    """Inclusive range of the obstacle count of :meth:`user_goal_scene`."""
+
+    def user_goal_text(self, rng: np.random.Generator) -> str:
+        """A goal as a user gives one (``--goal`` text), drawn from ``rng`` over the whole
+        region the task's goals may lie in (not from the task's own scene draw).
+
+        Raises:
+            ConfigError: the task takes no goal.
+        """
+        raise ConfigError(f"the {self.robot}'s {self.name} task takes no --goal")
+
+    def user_goal_scene(self, seed: int, *, attempts: int = 20) -> Scene:
+        """The scene of a user's goal drawn from ``seed``: :meth:`user_goal_text` among a
+        count of obstacles uniform over :attr:`user_goal_obstacles`, drawn round the start and
+        the goal as ``rollout --goal G --obstacles K --seed S`` draws them
+        (:meth:`scene_for_goal`). A draw the task refuses (out of reach, blocked, no route) is
+        replaced by the next from the same stream, ``attempts`` draws in all.
+
+        Raises:
+            ConfigError: every draw refused (the last refusal's reason).
+        """
+        rng = np.random.default_rng([seed, 7])
+        lo, hi = self.user_goal_obstacles
+        why = ""
+        for _ in range(attempts):
+            goal, k = self.user_goal_text(rng), int(rng.integers(lo, hi + 1))
+            try:
+                return self.scene_for_goal(goal, k, seed)
+            except ConfigError as exc:
+                why = str(exc)
+        raise ConfigError(f"seed {seed}: no user goal accepted in {attempts} draws ({why})")
 
     def scene_from_spec(self, spec: SceneSpec) -> Scene:
         """The scene of a scene file's contents (:mod:`sim.scene_file`), with the defaults the

@@ -62,6 +62,11 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--run-dir", type=out_dir(), default=None, help="checkpoints and logs (default: MODEL_run/)"
     )
+    p.add_argument(
+        "--init", type=model_file("arm"), default=None, metavar="MODEL",
+        help="fine-tune: start from this model's weights and normalisation (a model file or a "
+        "robot's name for its shipped model); same robot, layouts and --hidden",
+    )  # fmt: skip
     add_flags(p, TrainRunOptions)
     add_flags(p, TrainConfig)
     p.set_defaults(func=_train)
@@ -121,13 +126,14 @@ def _train(args: argparse.Namespace) -> int:
     import torch
 
     from robopfnn.dataset import Dataset
-    from robopfnn.pfnn.modelfile import save_model
+    from robopfnn.pfnn.modelfile import load_model, save_model
     from robopfnn.pfnn.training import train
 
     if opts.threads:
         torch.set_num_threads(opts.threads)
     dataset = Dataset.load(args.data)
-    model = train(dataset, config, run_dir, resume=opts.resume)
+    init = None if args.init is None else load_model(args.init)
+    model = train(dataset, config, run_dir, resume=opts.resume, init=init)
     if int(os.environ.get("RANK", "0")) == 0:
         save_model(model, out)
         out.with_name(out.stem + ".config.json").write_text(

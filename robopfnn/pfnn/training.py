@@ -266,7 +266,12 @@ def _meta(dataset: Dataset) -> tuple[str, tuple[str, ...], float]:
 
 
 def train(
-    dataset: Dataset, config: TrainConfig, out_dir: str | Path, *, resume: bool = False
+    dataset: Dataset,
+    config: TrainConfig,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    init: PFNNModel | None = None,
 ) -> PFNNModel:
     """Train a PFNN; see the module docstring for the recipe and the files written.
 
@@ -278,16 +283,26 @@ def train(
             ``model.npz`` (rank 0 writes them).
         resume: Continue from ``out_dir/checkpoint.pt`` if present (the config may differ only
             in ``epochs`` and ``patience``; the data must be the same).
+        init: Start from this model's weights and keep its normalisation (a fine-tune: the
+            first step's network is ``init`` exactly); it must be of the dataset's robot,
+            joints and layouts, ``config.hidden`` wide.
 
     Returns:
         The model of the epoch with the best validation loss (training loss without a
         validation split).
+
+    Raises:
+        ConfigError: ``init`` does not fit the dataset or the width.
     """
     robot, joint_names, period_s = _meta(dataset)
+    if init is not None:
+        check_init(init, dataset, config.hidden)
     out_dir = Path(out_dir)
     ctx = _setup(config)
     try:
-        model = _train(dataset, config, out_dir, resume, ctx, robot, joint_names, period_s)
+        model = _train(
+            dataset, config, out_dir, resume, ctx, (robot, joint_names, period_s), init
+        )
         if ctx.created_group:
             # rank 0 still writes files after the last epoch: no rank may tear down its gloo
             # connections while another is still attached (seen as an abort of rank 1 in CI)
@@ -320,8 +335,36 @@ class _Tensors:
         return int(self.xva.shape[0])
 
 
-def _prepare_rows(dataset: Dataset, config: TrainConfig, device: torch.device) -> _Tensors:
-    """Split the rows, fit the normalisation on the training part and move both parts over."""
+def check_init(init: PFNNModel, dataset: Dataset, hidden: int) -> None:
+    """Refuse a warm start that does not fit ``dataset`` or the width ``hidden``.
+
+    Raises:
+        ConfigError: every mismatch, in one message.
+    """
+    robot, joint_names, period_s = _meta(dataset)
+    wrong = []
+    if init.robot != robot or tuple(init.joint_names) != joint_names:
+        wrong.append(f"it drives the {init.robot}'s {len(init.joint_names)} joints, the data "
+                     f"the {robot}'s {len(joint_names)}")  # fmt: skip
+    if init.input_layout != dataset.input_layout or init.output_layout != dataset.output_layout:
+        wrong.append(f"its layouts ({init.nx} in, {init.ny} out) are not the data's "
+                     f"({dataset.X.shape[1]} in, {dataset.Y.shape[1]} out)")  # fmt: skip
+    if init.hidden != hidden:
+        wrong.append(f"it is {init.hidden} wide, the training {hidden}")
+    if not math.isclose(init.control_period_s, period_s):
+        wrong.append(f"its control period is {init.control_period_s} s, the data's {period_s} s")
+    if wrong:
+        raise ConfigError("the model to start from does not fit: " + "; ".join(wrong))
+
+
+def _prepare_rows(
+    dataset: Dataset,
+    config: TrainConfig,
+    device: torch.device,
+    norms: tuple[Normalization, Normalization] | None = None,
+) -> _Tensors:
+    """Split the rows, fit the normalisation on the training part (or take ``norms``, the
+    input's and the output's) and move both parts over."""
     train_idx, val_idx = split_rows(
         dataset, config.val_fraction, np.random.default_rng(config.seed)
     )
@@ -329,8 +372,11 @@ def _prepare_rows(dataset: Dataset, config: TrainConfig, device: torch.device) -
         raise ConfigError(
             f"{len(train_idx)} training rows is fewer than one batch of {config.batch_size}"
         )
-    xnorm = fit_normalization(dataset.X[train_idx], dataset.input_layout)
-    ynorm = fit_normalization(dataset.Y[train_idx], dataset.output_layout)
+    if norms is None:
+        xnorm = fit_normalization(dataset.X[train_idx], dataset.input_layout)
+        ynorm = fit_normalization(dataset.Y[train_idx], dataset.output_layout)
+    else:
+        xnorm, ynorm = norms
 
     def rows(idx: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         return (
@@ -493,20 +539,25 @@ def _train(
     out_dir: Path,
     resume: bool,
     ctx: _Dist,
-    robot: str,
-    joint_names: tuple[str, ...],
-    period_s: float,
+    meta: tuple[str, tuple[str, ...], float],
+    init: PFNNModel | None,
 ) -> PFNNModel:
+    robot, joint_names, period_s = meta
     device, b = ctx.device, config.batch_size
     if b % ctx.world:
         raise ConfigError(f"batch_size {b} is not divisible by the {ctx.world} processes")
     data_hash = dataset.content_hash()
-    rows = _prepare_rows(dataset, config, device)
+    norms = None
+    if init is not None:
+        norms = (Normalization(init.Xmean, init.Xstd), Normalization(init.Ymean, init.Ystd))
+    rows = _prepare_rows(dataset, config, device, norms)
 
     net = PFNN(
         dataset.X.shape[1], dataset.Y.shape[1], config.hidden, keep_prob=config.keep_prob,
         generator=torch.Generator().manual_seed(config.seed),
     ).to(device)  # fmt: skip
+    if init is not None:
+        net.load_control_points(init.weights, init.biases)
     gen = torch.Generator(device=device).manual_seed(config.seed + 1)
     fused = device.type in ("cpu", "cuda")
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=0.0, fused=fused)
@@ -525,6 +576,9 @@ def _train(
     step = _Step(model_for_step, net, opt, gen, config, ctx, rows.n_train)
 
     resolved = _resolved(config, ctx, rows, data_hash)
+    if init is not None:
+        resolved["init"] = {"data_hash": init.data_hash,
+                            "config": init.train_config.get("config")}  # fmt: skip
     is_main = ctx.rank == 0
     if is_main:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -12,6 +12,7 @@ loop that follows a moving goal is :mod:`sim.arm.follow`).
 
 from __future__ import annotations
 
+import math
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -370,6 +371,15 @@ class ArmReachTask(Task[ArmObservation, ArmFeatureConfig, ExpertConfig]):
     ) -> Scene:
         goal = None if goal_text is None else parse_goal(goal_text)
         return scene_for_goal(self.robot, goal, obstacles=obstacles, seed=seed)
+
+    def user_goal_text(self, rng: np.random.Generator) -> str:
+        """Uniform over the workspace shell round the base at the origin (the goal radius and
+        height ranges of :class:`sim.arm.scenes.SceneConfig`), by area and height."""
+        cfg = SceneConfig()
+        ang = rng.uniform(-math.pi, math.pi)
+        r = math.sqrt(rng.uniform(cfg.goal_radius[0] ** 2, cfg.goal_radius[1] ** 2))
+        z = rng.uniform(*cfg.goal_height)
+        return f"{r * math.cos(ang):.4f},{r * math.sin(ang):.4f},{z:.4f}"
 
     def scene_from_spec(self, spec: SceneSpec) -> Scene:
         return arm_scene_from_spec(spec)

@@ -661,6 +661,18 @@ class LeggedWalkTask(Task[LeggedObservation, LeggedFeatureConfig, LeggedExpertCo
         x, y = parse_floor_goal(text)
         return {"x": x, "y": y}
 
+    user_goal_obstacles: ClassVar[tuple[int, int]] = (3, 5)
+    user_goal_distance_m: ClassVar[tuple[float, float]] = (1.5, 4.0)
+    """Range of a user goal's distance from the start (:meth:`user_goal_text`) [m]."""
+
+    def user_goal_text(self, rng: np.random.Generator) -> str:
+        """A place on the floor uniform over directions, at a distance from the start at the
+        origin uniform by area over :attr:`user_goal_distance_m`."""
+        ang = rng.uniform(-math.pi, math.pi)
+        lo, hi = self.user_goal_distance_m
+        d = math.sqrt(rng.uniform(lo**2, hi**2))
+        return f"{d * math.cos(ang):.4f},{d * math.sin(ang):.4f}"
+
     def scene_for_goal(
         self, goal_text: str | None, obstacles: int | None, seed: int | None
     ) -> LeggedScene:

@@ -306,3 +306,54 @@ def test_cli_train_inspect_export(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert (tmp_path / "bin" / "W0_049.bin").stat().st_size == 8 * 4 * 4
     assert cli_main(["inspect", str(tmp_path / "nope.npz")]) == 2
     assert "nope.npz: no such" in capsys.readouterr().err
+    tuned = tmp_path / "tuned.npz"
+    argv = ["train", str(data), "-o", str(tuned), "--init", str(model_path), "--epochs", "1",
+            "--threads", "1"]  # fmt: skip
+    assert cli_main([*argv, "--hidden", "16"]) == 2
+    assert "it is 8 wide, the training 16" in capsys.readouterr().err
+    assert cli_main([*argv, "--hidden", "8"]) == 0
+    assert load_model(tuned).train_config["init"]["data_hash"] == load_model(model_path).data_hash
+
+
+def test_a_warm_start_begins_at_the_model_it_is_given(tmp_path: Path) -> None:
+    """--init: the first model's weights and normalisation carry over; with a vanishing step
+    the fine-tune returns them; on other data it keeps the first normalisation; trained on,
+    its loss keeps falling from where the first run ended."""
+    first = train(phase_dataset(), SMALL, tmp_path / "a")
+    other = phase_dataset(seed=3)
+    frozen = TrainConfig(hidden=16, epochs=1, batch_size=32, lr=1e-30, gamma=0.0,
+                         weight_decay=0.0, val_fraction=0.2)  # fmt: skip
+    same = train(other, frozen, tmp_path / "b", init=first)
+    for w0, w1 in zip(_weights(first), _weights(same), strict=True):
+        np.testing.assert_allclose(w1, w0, atol=1e-6)
+    np.testing.assert_array_equal(same.Xmean, first.Xmean)
+    np.testing.assert_array_equal(same.Ystd, first.Ystd)
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["init"]["data_hash"]
+    on = train(phase_dataset(), replace_cfg(SMALL, epochs=3), tmp_path / "c", init=first)
+    fresh = json.loads((tmp_path / "a" / "history.json").read_text())
+    cont = json.loads((tmp_path / "c" / "history.json").read_text())
+    assert cont[0]["val_mse"] < fresh[0]["val_mse"]
+    assert on.train_config["init"]["data_hash"] == first.data_hash
+
+
+def test_a_warm_start_that_does_not_fit_is_refused(tmp_path: Path) -> None:
+    first = train(phase_dataset(), SMALL, tmp_path / "a")
+    with pytest.raises(ConfigError, match="16 wide, the training 8"):
+        train(phase_dataset(), replace_cfg(SMALL, hidden=8), tmp_path / "b", init=first)
+    ds = phase_dataset()
+    wider = Dataset(X=np.c_[ds.X, ds.X[:, :1]], Y=ds.Y, P=ds.P,
+                    input_layout=Layout.of(("a", 2), ("b", 3)), output_layout=ds.output_layout,
+                    meta=dict(META), episode=ds.episode)  # fmt: skip
+    with pytest.raises(ConfigError, match="layouts"):
+        train(wider, SMALL, tmp_path / "c", init=first)
+    quad = Dataset(X=ds.X, Y=ds.Y, P=ds.P, input_layout=ds.input_layout,
+                   output_layout=ds.output_layout, episode=ds.episode,
+                   meta={**META, "robot": "quadruped"})  # fmt: skip
+    with pytest.raises(ConfigError, match="quadruped"):
+        train(quad, SMALL, tmp_path / "d", init=first)
+
+
+def replace_cfg(cfg: TrainConfig, **kw: object) -> TrainConfig:
+    import dataclasses
+
+    return dataclasses.replace(cfg, **kw)  # type: ignore[arg-type]

@@ -335,3 +335,42 @@ def test_a_styled_legged_episode_walks_and_records_its_drawn_style() -> None:
     # the walk's phase step: one 1.2 s cycle at 50 Hz is 60 steps
     dp = oc.Y[:, lay_out.slice("phase_delta")]
     assert np.median(dp) == pytest.approx(2 * np.pi * 0.02 / 1.2, rel=1e-5)
+
+
+def test_a_user_goal_share_runs_that_share_of_the_episodes_on_users_goals() -> None:
+    """--user-goal-share: the episodes it draws run on Task.user_goal_scene (the goal spread
+    over the workspace, not the task's own draw), the others on the seed's own scene."""
+    from sim.datagen import episode_scene, is_user_goal_episode
+    from sim.registry import task_for
+
+    task = task_for("arm")
+    cfg = resolve(DatagenConfig(episodes=1, user_goal_share=0.5))
+    drawn = [s for s in range(200) if is_user_goal_episode(cfg, s)]
+    assert 70 < len(drawn) < 130
+    seed, own = drawn[0], next(s for s in range(200) if s not in drawn)
+    assert episode_scene(task, cfg, seed) == task.user_goal_scene(seed)
+    assert episode_scene(task, cfg, own) == task.scene(own, start_noise_rad=cfg.start_noise_rad)
+    assert task.user_goal_scene(seed) != task.scene(seed)
+    with pytest.raises(ConfigError, match="--user-goal-share"):
+        resolve(DatagenConfig(user_goal_share=0.5, scene="course.toml"))
+
+
+def test_user_goals_cover_the_goal_region_and_reproduce_from_their_seed() -> None:
+    """The arm's user goals fill its workspace shell by area and all round the base, a legged
+    robot's lie 1.5-4 m from the start among 3-5 obstacles; a seed gives its scene back."""
+    from sim.registry import task_for
+
+    arm = task_for("arm")
+    goals = np.array([arm.user_goal_scene(s).goal for s in range(60)])
+    r = np.hypot(goals[:, 0], goals[:, 1])
+    assert r.min() >= 0.12 - 1e-4 and r.max() <= 0.32 + 1e-4
+    assert goals[:, 2].min() >= 0.06 - 1e-4 and goals[:, 2].max() <= 0.35 + 1e-4
+    # uniform by area: the median radius is sqrt((0.12^2 + 0.32^2) / 2) = 0.242 m
+    assert abs(np.median(r) - 0.242) < 0.03
+    assert (np.arctan2(goals[:, 1], goals[:, 0]) < -np.pi / 2).any()  # behind the base too
+    assert arm.user_goal_scene(7) == arm.user_goal_scene(7)
+    quad = task_for("quadruped")
+    for s in range(3):
+        sc = quad.user_goal_scene(s)
+        d = np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1])
+        assert 1.5 - 1e-3 <= d <= 4.0 + 1e-3 and 3 <= len(sc.obstacles) <= 5
