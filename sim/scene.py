@@ -24,10 +24,15 @@ from robopfnn.errors import ConfigError, FileFormatError
 from sim import robot as robotlib
 
 KINDS: tuple[str, ...] = ("box", "cylinder", "sphere")
+"""The kinds the arm's random scenes draw from (:class:`sim.arm.scenes.SceneConfig`): kept as
+they are so that every seed draws the scene it always drew."""
+ALL_KINDS: tuple[str, ...] = (*KINDS, "capsule")
+"""Every kind an :class:`Obstacle` can be (scene files, MJCF courses)."""
 GEOM_TYPE = {
     "box": mujoco.mjtGeom.mjGEOM_BOX,
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+    "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
 }
 
 
@@ -36,10 +41,12 @@ class Obstacle:
     """One static obstacle.
 
     Attributes:
-        kind: ``"box"``, ``"cylinder"`` (vertical axis) or ``"sphere"``.
+        kind: ``"box"``, ``"cylinder"`` (vertical axis), ``"sphere"`` or ``"capsule"``
+            (vertical axis).
         pos: Centre in the world frame [m].
         size: MuJoCo geom size [m]: box half-extents; cylinder (radius, half-height, 0);
-            sphere (radius, 0, 0).
+            sphere (radius, 0, 0); capsule (radius, half-length of the cylindrical part, 0),
+            so that it reaches ``half-length + radius`` above and below its centre.
         yaw: Rotation about the world z axis [rad] (boxes only).
     """
 
@@ -53,6 +60,9 @@ class Obstacle:
         d = np.asarray(p, dtype=float) - np.asarray(self.pos)
         if self.kind == "sphere":
             return float(np.linalg.norm(d) - self.size[0])
+        if self.kind == "capsule":  # distance to the axis segment, less the radius
+            dz = max(abs(d[2]) - self.size[1], 0.0)
+            return math.sqrt(d[0] ** 2 + d[1] ** 2 + dz**2) - self.size[0]
         if self.kind == "cylinder":
             radial = math.hypot(d[0], d[1]) - self.size[0]
             axial = abs(d[2]) - self.size[1]
@@ -66,6 +76,8 @@ class Obstacle:
     @property
     def top_z(self) -> float:
         """Height of the obstacle's highest point [m]."""
+        if self.kind == "capsule":
+            return self.pos[2] + self.size[1] + self.size[0]
         return self.pos[2] + (
             self.size[0] if self.kind == "sphere" else self.size[2 if self.kind == "box" else 1]
         )

@@ -22,10 +22,18 @@ The format (``format = "robopfnn-scene"``, ``version = 1``)::
     joints = [...]               # arm, optional: a collision-free posture at the goal
                                  # (default: solved by IK)
     [[obstacles]]                # any number
-    kind = "box"                 # box | cylinder (vertical) | sphere (arm)
+    kind = "box"                 # box | cylinder (vertical) | capsule (vertical) |
+                                 # sphere (arm)
     pos = [1.0, 0.2, 0.2]        # centre [m]; legged: z optional (standing on the floor)
     size = [0.2, 0.1, 0.2]       # box: half extents; cylinder: [radius, half height];
-    yaw = 0.3                    # sphere: [radius]  [m]; yaw [rad], boxes only
+    yaw = 0.3                    # capsule: [radius, half length of its straight part]
+                                 # (MuJoCo's size: it reaches half length + radius above
+                                 # and below its centre); sphere: [radius]  [m];
+                                 # yaw [rad], boxes only
+    [[obstacles]]                # e.g. a post with round ends, 0.5 m tall, standing on
+    kind = "capsule"             # the floor (legged; an arm's obstacle gives z: 0.25)
+    pos = [1.5, -0.4]
+    size = [0.1, 0.15]           # radius 0.1 m, straight part 2 * 0.15 = 0.3 m
 
     [floor]                      # optional; default flat
     kind = "terrain"             # flat | terrain (legged robots)
@@ -56,7 +64,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from robopfnn.errors import ConfigError, FileFormatError
-from sim.scene import Obstacle, Scene
+from sim.scene import ALL_KINDS, Obstacle, Scene
 
 if TYPE_CHECKING:
     from sim.task import Task
@@ -72,7 +80,8 @@ _START = {"x", "y", "yaw", "joints"}
 _GOAL = {"x", "y", "z", "joints"}
 _OBSTACLE = {"kind", "pos", "size", "yaw"}
 _TERRAIN = {"kind", "centre", "half_size", "amplitude", "waves", "cell_m", "border_m"}
-_SIZES = {"box": 3, "cylinder": 2, "sphere": 1}
+_SIZES = {"box": 3, "cylinder": 2, "sphere": 1, "capsule": 2}
+"""Numbers in an obstacle's ``size``, per kind (the leading ones of MuJoCo's geom size)."""
 
 
 @dataclass(frozen=True)
@@ -232,7 +241,8 @@ class _Where:
                 raise self.fail(prefix + k, "missing")
         kind = o["kind"]
         if kind not in _SIZES:
-            raise self.fail(prefix + "kind", f"must be box, cylinder or sphere, got {kind!r}")
+            words = ", ".join(ALL_KINDS[:-1]) + " or " + ALL_KINDS[-1]
+            raise self.fail(prefix + "kind", f"must be {words}, got {kind!r}")
         pos = self.numbers(o, "pos", prefix, (2, 3))
         size = self.numbers(o, "size", prefix, (_SIZES[kind],))
         if min(size) <= 0:

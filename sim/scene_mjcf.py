@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError, FileFormatError
-from sim.scene import Obstacle
+from sim.scene import ALL_KINDS, Obstacle
 
 #: Obstacle kind of each MuJoCo geom type that an obstacle may be.
 KIND_OF_TYPE: dict[int, str] = {
@@ -57,7 +57,7 @@ def _f(x: float) -> float:
 
 def obstacles_from_mjcf(
     path: str | Path,
-    kinds: tuple[str, ...] = ("box", "cylinder", "sphere", "capsule"),
+    kinds: tuple[str, ...] = ALL_KINDS,
 ) -> tuple[Obstacle, ...]:
     """The static obstacles of the MJCF file ``path``, in geom order.
 

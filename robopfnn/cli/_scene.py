@@ -32,8 +32,8 @@ def add_scene_flags(p: argparse.ArgumentParser) -> None:
                    "X is negative")
     p.add_argument("--scene", type=in_file(), metavar="FILE",
                    help="the scene: a scene file (.toml, see 'robopfnn scene'), or an MJCF "
-                   "course whose box, cylinder and sphere geoms are the obstacles (.xml, with "
-                   "--goal)")
+                   "course whose box, cylinder, sphere and capsule geoms are the obstacles "
+                   "(.xml, with --goal)")
     p.add_argument("--obstacles", type=bounded(int, ge=0, le=12),
                    help="with --goal: this many random obstacles (0..12) round start and goal")
     p.add_argument("--seed", type=bounded(int, ge=0, le=2**32 - 1),
@@ -92,11 +92,12 @@ def _from_file(
         raise ConfigError(f"--scene {path}: a scene file (.toml) or an MJCF course (.xml)")
     if goal is None:
         raise ConfigError(f"{path} is an MJCF course, obstacles only: give its --goal too")
+    from sim.scene import ALL_KINDS
     from sim.scene_mjcf import obstacles_from_mjcf
 
     task = task_for(robot or DEFAULT_ROBOT)
     spec = SceneSpec(path, task.robot, {}, None, task.goal_from_text(goal), None,
-                     obstacles_from_mjcf(path, kinds=("box", "cylinder", "sphere")))  # fmt: skip
+                     obstacles_from_mjcf(path, kinds=ALL_KINDS))  # fmt: skip
     try:
         scene = task.scene_from_spec(spec)
     except ConfigError as exc:

@@ -20,6 +20,7 @@ from robopfnn.errors import ConfigError
 from sim import robot as robotlib
 from sim.env import GeomClasses, count_contacts
 from sim.scene import (
+    ALL_KINDS,
     GEOM_TYPE,
     KINDS,
     Obstacle,
@@ -95,13 +96,14 @@ class _Checker:
         if self.ee < 0:
             raise ConfigError(f"model has no end-effector site {robotlib.EE_SITE!r}")
         self.probes = {
-            k: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"_probe_{k}") for k in KINDS
+            k: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"_probe_{k}")
+            for k in ALL_KINDS
         }
 
     @classmethod
     def from_spec(cls, spec: mujoco.MjSpec) -> _Checker:
-        """Compile ``spec`` with parked probe geoms added."""
-        for k in KINDS:
+        """Compile ``spec`` with parked probe geoms added (one per obstacle kind)."""
+        for k in ALL_KINDS:
             g = spec.worldbody.add_geom()
             g.name = f"_probe_{k}"
             g.type = GEOM_TYPE[k]
@@ -134,14 +136,8 @@ class _Checker:
         m.geom_pos[g] = ob.pos
         m.geom_quat[g] = [math.cos(ob.yaw / 2), 0.0, 0.0, math.sin(ob.yaw / 2)]
         m.geom_size[g] = ob.size
-        s = ob.size
-        half = {"box": s, "cylinder": (s[0], s[0], s[1]), "sphere": (s[0], s[0], s[0])}[ob.kind]
-        m.geom_aabb[g] = [0.0, 0.0, 0.0, *half]
-        m.geom_rbound[g] = {
-            "box": math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2),
-            "cylinder": math.hypot(s[0], s[1]),
-            "sphere": s[0],
-        }[ob.kind]
+        m.geom_aabb[g] = [0.0, 0.0, 0.0, *_half_extents(ob)]
+        m.geom_rbound[g] = _bounding_radius(ob)
         try:
             self.data.qpos[self.qpos_adr] = q
             mujoco.mj_kinematics(m, self.data)
@@ -151,6 +147,28 @@ class _Checker:
             return self.clearance(np.array([g]), distmax)
         finally:
             m.geom_pos[g] = [0.0, 0.0, _PROBE_Z]
+
+
+def _half_extents(ob: Obstacle) -> tuple[float, float, float]:
+    """Half extents [m] of ``ob``'s bounding box in its own frame (MuJoCo's ``geom_aabb``)."""
+    s = ob.size
+    return {
+        "box": (s[0], s[1], s[2]),
+        "cylinder": (s[0], s[0], s[1]),
+        "sphere": (s[0], s[0], s[0]),
+        "capsule": (s[0], s[0], s[1] + s[0]),
+    }[ob.kind]
+
+
+def _bounding_radius(ob: Obstacle) -> float:
+    """Radius [m] of ``ob``'s bounding sphere about its centre (MuJoCo's ``geom_rbound``)."""
+    s = ob.size
+    return {
+        "box": math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2),
+        "cylinder": math.hypot(s[0], s[1]),
+        "sphere": s[0],
+        "capsule": s[0] + s[1],
+    }[ob.kind]
 
 
 def arm_joint_mask(model: mujoco.MjModel, ee_site: int) -> np.ndarray:

@@ -35,6 +35,12 @@ from sim.legged import kernels
 from sim.scene import Obstacle, Scene
 
 _EPS = 1e-7  # [m] polygons are shrunk by this for the "enters the interior" tests
+_ROUND_TYPES = frozenset(
+    int(t)
+    for t in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE,
+              mujoco.mjtGeom.mjGEOM_CAPSULE)
+)  # fmt: skip
+"""Geom types whose floor outline is the circle of their radius (``size[0]``)."""
 
 
 @dataclass(frozen=True)
@@ -87,7 +93,8 @@ class Footprint2D:
 
 
 def obstacle_footprint(ob: Obstacle) -> Footprint2D:
-    """The floor outline of a scene obstacle (a sphere counts by its widest circle)."""
+    """The floor outline of a scene obstacle: a box's rectangle, the circle of a vertical
+    cylinder's or capsule's radius (a sphere counts by its widest circle)."""
     if ob.kind == "box":
         return Footprint2D("box", (ob.pos[0], ob.pos[1]), (ob.size[0], ob.size[1]), ob.yaw)
     return Footprint2D("circle", (ob.pos[0], ob.pos[1]), (ob.size[0], ob.size[0]))
@@ -95,8 +102,8 @@ def obstacle_footprint(ob: Obstacle) -> Footprint2D:
 
 def model_footprints(model: mujoco.MjModel) -> list[Footprint2D]:
     """Floor outlines of the obstacle geoms (group :data:`sim.robot.OBSTACLE_GROUP`) of a
-    compiled scene; shapes other than boxes, cylinders and spheres count by their bounding
-    circle."""
+    compiled scene (boxes turned about z, vertical cylinders and capsules, as
+    :func:`sim.scene.build_spec` adds them); other shapes count by their bounding circle."""
     out = []
     for g in np.flatnonzero(
         (model.geom_bodyid == 0) & (model.geom_group == robotlib.OBSTACLE_GROUP)
@@ -107,7 +114,7 @@ def model_footprints(model: mujoco.MjModel) -> list[Footprint2D]:
         if t == int(mujoco.mjtGeom.mjGEOM_BOX):
             yaw = 2.0 * math.atan2(float(q[3]), float(q[0]))  # obstacles only turn about z
             out.append(Footprint2D("box", centre, (float(size[0]), float(size[1])), yaw))
-        elif t in (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_SPHERE)):
+        elif t in _ROUND_TYPES:
             out.append(Footprint2D("circle", centre, (float(size[0]), float(size[0]))))
         else:
             r = float(model.geom_rbound[g])

@@ -534,7 +534,8 @@ def legged_scene_from_spec(spec: SceneSpec, config: LeggedSceneConfig | None = N
     """A legged robot's scene of a scene file's contents: the floor (flat, or the terrain),
     the start (default: at the origin facing the goal, the home joints), the goal on the floor
     (its z the floor's height there unless given), obstacles standing on the floor where their
-    z is left out; checked: boxes and vertical cylinders only, each tall enough for the ray fan
+    z is left out; checked: boxes, vertical cylinders and vertical capsules only
+    (:data:`STANDING_KINDS`), each tall enough for the ray fan
     at the base's height to see and clear of the start, and a goal the robot can walk to
     (:func:`check_legged_goal`).
 
@@ -571,14 +572,19 @@ def legged_scene_from_spec(spec: SceneSpec, config: LeggedSceneConfig | None = N
     return scene
 
 
+STANDING_KINDS: tuple[str, ...] = ("box", "cylinder", "capsule")
+"""Obstacle kinds a legged scene file may hold: those that stand on the floor on the outline
+the route planner goes round (:func:`sim.legged.route.obstacle_footprint`)."""
+
+
 def _standing(ob: Obstacle, i: int, foot: Footprint) -> Obstacle:
-    """``ob`` (standing on the floor where its z is NaN), refused where the legged features
-    cannot see it."""
-    if ob.kind not in ("box", "cylinder"):
-        raise ConfigError(f"obstacles[{i}].kind: the legged features see boxes and vertical "
-                          f"cylinders only, not a {ob.kind}")  # fmt: skip
-    half_h = ob.size[2] if ob.kind == "box" else ob.size[1]
-    if math.isnan(ob.pos[2]):
+    """``ob`` (standing on the floor where its z is NaN: its lowest point on it), refused where
+    the legged features cannot see it."""
+    if ob.kind not in STANDING_KINDS:
+        raise ConfigError(f"obstacles[{i}].kind: the legged features see boxes, vertical "
+                          f"cylinders and vertical capsules only, not a {ob.kind}")  # fmt: skip
+    if math.isnan(ob.pos[2]):  # its centre as high above the floor as its top is above it
+        half_h = replace(ob, pos=(ob.pos[0], ob.pos[1], 0.0)).top_z
         ob = replace(ob, pos=(ob.pos[0], ob.pos[1], half_h))
     if ob.top_z <= foot.base_height:
         raise ConfigError(

@@ -236,7 +236,7 @@ QUAD_GOAL = "[goal]\nx = 2.0\ny = 0.5\n"
             'robot = "quadruped"\n' + QUAD_GOAL + '[[obstacles]]\nkind = "cone"\npos = [1.0, 0.0]\n'
             "size = [0.1, 0.3]\n",
             "obstacles[0].kind",
-            "must be box, cylinder or sphere, got 'cone'",
+            "must be box, cylinder, sphere or capsule, got 'cone'",
         ),
     ],
     ids=[
@@ -297,8 +297,8 @@ def test_wrong_format_version_or_toml_is_a_file_format_error(tmp_path: Path) -> 
         ),
         (
             '[[obstacles]]\nkind = "sphere"\npos = [1.0, -0.5, 0.3]\nsize = [0.2]\n',
-            "obstacles[0].kind: the legged features see boxes and vertical cylinders only, not a "
-            "sphere",
+            "obstacles[0].kind: the legged features see boxes, vertical cylinders and vertical "
+            "capsules only, not a sphere",
         ),
     ],
     ids=["overlaps-start", "goal-inside", "too-low", "sphere"],
@@ -409,8 +409,8 @@ def test_an_mjcf_course_is_checked_like_a_scene_file(tmp_path: Path) -> None:
         ConfigError,
         match="^"
         + re.escape(
-            f"{xml}: obstacles[0].kind: the legged features see boxes and vertical cylinders "
-            "only, not a sphere"
+            f"{xml}: obstacles[0].kind: the legged features see boxes, vertical cylinders and "
+            "vertical capsules only, not a sphere"
         )
         + "$",
     ):
