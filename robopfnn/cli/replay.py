@@ -77,7 +77,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--video",
         type=out_file(*VIDEO_SUFFIXES),
         default=None,
-        help="side-by-side video (skeleton and robot)",
+        help="side-by-side video: the mocap skeleton, the kinematic target and, in dynamic "
+        "mode, the robot in physics",
     )
     p.add_argument("--json", type=out_file(".json"), default=None, help="summary JSON")
     p.add_argument(
@@ -151,10 +152,12 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         "mode": opts.mode,
         **kinematic_metrics(rc),
     }
+    physics = None
     if opts.mode == "dynamic":
-        from sim.replay.playback import dynamic_metrics
+        from sim.replay.playback import dynamic_replay
 
-        summary.update(dynamic_metrics(rc, base=opts.base))
+        metrics, physics = dynamic_replay(rc, base=opts.base)
+        summary.update(metrics)
     if args.output is not None:
         from robopfnn.motion.clip import save_clip
         from sim.replay.export import to_clip
@@ -163,7 +166,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.video is not None:
         from sim.replay.video import write_video
 
-        summary["video"] = str(write_video(rc, clip, args.video))
+        summary["video"] = str(write_video(rc, clip, args.video, physics=physics))
     code = 0
     if args.port is not None or args.dry_run:
         stream = stream_to_rig(rc, opts, args)

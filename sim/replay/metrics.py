@@ -6,7 +6,10 @@
   ``ctrlrange``), 1e-6 rad tolerance;
 - self-collisions: frames with a contact between two robot geoms (:func:`sim.env.count_contacts`);
 - legged: foot sliding, the largest horizontal move [m] of a locked foot frame between two
-  consecutive stance frames; foot penetration, the deepest point [m] of a foot geom below 0.
+  consecutive stance frames; foot penetration, the deepest point [m] of a foot geom below 0;
+  static balance, the frames whose whole-body CoM lies outside the support polygon of the
+  feet on the floor, or with no foot on it (``balance_violations``), and the smallest margin
+  [m] of the CoM inside that polygon (:mod:`sim.replay.support`; negative: outside).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 
 from sim.env import GeomClasses, count_contacts
 from sim.replay.pipeline import RetargetedClip, lowest_points
+from sim.replay.support import static_margins
 from sim.robot import robot_info
 
 LIMIT_TOLERANCE_RAD = 1e-6
@@ -95,4 +99,19 @@ def kinematic_metrics(rc: RetargetedClip) -> dict[str, Any]:
         feet = [k for k, t in enumerate(rc.targets.targets) if t.contact is not None]
         out["stance_fraction"] = float(locked[:, feet].mean()) if feet else 0.0
         out["floor_shift_m"] = rc.floor_shift_m
+        out.update(balance_metrics(rc))
     return out
+
+
+def balance_metrics(rc: RetargetedClip) -> dict[str, Any]:
+    """``balance_violations`` and ``balance_margin_min_m`` of a legged robot's retargeted
+    frames (see the module docstring)."""
+    info = robot_info(rc.robot)
+    model = rc.model
+    feet = [model.geom(g).id for g in info.foot_geoms]
+    marg, _ = static_margins(model, rc.qpos, model.body(info.base_body).id, feet)
+    held = marg[np.isfinite(marg)]
+    return {
+        "balance_violations": int(np.sum(~(marg >= 0))),  # NaN (no foot down) counts
+        "balance_margin_min_m": float(held.min()) if held.size else None,
+    }

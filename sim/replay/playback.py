@@ -13,17 +13,26 @@ is one of (``base``, said in the output):
 - ``supported``: held on the kinematic base path by a soft harness (a weld of time constant
   :data:`SUPPORT_TIME_CONSTANT_S` to a mocap body moved along it), for upper-body motions
   whose base moves, such as a bow; the feet still stand on the floor.
+
+:func:`track` runs the physics once and hands back the measured configurations (what the
+video shows); a step hook (:class:`sim.replay.trace.PhysicsTrace`) sees every step, and a
+balance layer (:class:`sim.replay.balance.BalanceFeedback`) may correct the targets.
+``time_to_fall_s`` is the time of the first step whose base is tilted from the kinematic
+replay's by more than the ``upright`` limit.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError, SimulationError
-from sim.env import Env, EnvConfig
+from sim.env import Env, EnvConfig, GeomClasses, count_contacts
+from sim.replay.balance import BalanceFeedback, base_rates
 from sim.replay.maps import SUPPORT_BODY, replay_model
 from sim.replay.metrics import frame_positions
 from sim.replay.pipeline import RetargetedClip
@@ -55,75 +64,164 @@ def sampled_qpos(rc: RetargetedClip, rate_hz: float) -> tuple[np.ndarray, np.nda
     return t, qpos
 
 
-def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Base = "free"
-                    ) -> dict[str, Any]:  # fmt: skip
-    """Track the clip in physics; returns tracking errors, ``upright``, contact counts and
-    the ``base`` it had (see the module docstring)."""
+@dataclass(frozen=True)
+class Tracked:
+    """A clip tracked in physics.
+
+    Attributes:
+        model: The scene it ran in (with a harness for a held base).
+        t_s: ``(T,)`` control step times [s] from the clip's start.
+        reference: ``(T, nq)`` the kinematic configuration of each step.
+        measured: ``(T', nq)`` the physics one after each step (``T' < T`` when unstable).
+        base: The base it had.
+        unstable: The simulation error that ended it early, or None.
+    """
+
+    model: mujoco.MjModel
+    t_s: np.ndarray
+    reference: np.ndarray
+    measured: np.ndarray
+    base: Base
+    unstable: str | None = None
+
+
+StepHook = Callable[[Env, np.ndarray], Callable[[int, np.ndarray], None]]
+"""Builds, from the environment and the reference ``(T, nq)``, a hook called after each
+control step ``i`` with its joint targets ``(nu,)`` (:class:`sim.replay.trace.PhysicsTrace`)."""
+
+
+def track(rc: RetargetedClip, control_period_s: float = 0.02, base: Base = "free",
+          hook: StepHook | None = None, balance: BalanceFeedback | None = None
+          ) -> Tracked:  # fmt: skip
+    """Track the clip's joint trajectory in physics from its first pose at rest (see the
+    module docstring for ``base``); ``hook`` sees every step and the targets it was given;
+    ``balance`` corrects the targets from the base's attitude and gyro
+    (:mod:`sim.replay.balance`)."""
     if base not in BASES:
         raise ConfigError(f"base {base!r}, expected one of {', '.join(BASES)}")
     floating = robot_info(rc.robot).floating
     if not floating:
         base = "free"  # a fixed-base robot has nothing to hold
-    held = base != "free"
-    model = rc.model
-    if held:
-        if rc.rmap is None:
-            raise ConfigError("a held base needs the retargeted clip's map")
-        tau = FIXED_TIME_CONSTANT_S if base == "fixed" else SUPPORT_TIME_CONSTANT_S
-        model = replay_model(rc.robot, rc.rmap, support=(tau, 1.0))
+    model = _held_model(rc, base) if base != "free" else rc.model
     env = Env(model, EnvConfig(control_period_s=control_period_s))
-    _, qpos = sampled_qpos(rc, 1.0 / control_period_s)
+    t, qpos = sampled_qpos(rc, 1.0 / control_period_s)
     q = qpos[:, env.qpos_adr]
     env.reset(q[0])
     if floating:
         env.data.qpos[:7] = qpos[0, :7]
         mujoco.mj_forward(model, env.data)
-    mocap = int(model.body_mocapid[model.body(SUPPORT_BODY).id]) if held else -1
-    base_id = model.body(robot_info(rc.robot).base_body).id
+    mocap = int(model.body_mocapid[model.body(SUPPORT_BODY).id]) if base != "free" else -1
+    on_step = hook(env, qpos) if hook is not None else None
     measured = np.empty_like(qpos)
-    lowest_cos = ref_cos = 1.0  # of the base's tilt from the reference's, and of its own
-    ref_up = _up_axes(model, qpos, base_id) if floating else np.zeros((len(qpos), 3))
-    self_steps = 0
+    rates = base_rates(qpos, control_period_s) if balance is not None else qpos[:, :0]
+    i = 0
     try:
         for i in range(len(q)):
-            if held:  # fixed: where it started; supported: along the kinematic path
+            if mocap >= 0:  # fixed: where it started; supported: along the kinematic path
                 ref = qpos[0 if base == "fixed" else i]
                 env.data.mocap_pos[mocap] = ref[:3]
                 env.data.mocap_quat[mocap] = ref[3:7]
-            env.step(q[i])
+            target = q[i]
+            if balance is not None:
+                target = target + balance.correction(qpos[i], *balance.imu(env.data), rates[i])
+            env.step(target)
             measured[i] = env.data.qpos
-            if floating:
-                up = env.data.xmat[base_id].reshape(3, 3)[:, 2]
-                lowest_cos = min(lowest_cos, float(up @ ref_up[i]))
-                ref_cos = min(ref_cos, float(up[2]))
-            self_steps += env.contacts().self_ > 0
-        unstable = None
+            if on_step is not None:
+                on_step(i, target)
     except SimulationError as exc:
-        measured = measured[:i]
-        unstable = str(exc)
-    err = _frame_errors(model, qpos[: len(measured)], measured, rc)
-    err_base = _frame_errors(model, qpos[: len(measured)], measured, rc, base_id)
+        return Tracked(model, t, qpos, measured[:i], base, str(exc))
+    return Tracked(model, t, qpos, measured, base)
+
+
+def _held_model(rc: RetargetedClip, base: Base) -> mujoco.MjModel:
+    if rc.rmap is None:
+        raise ConfigError("a held base needs the retargeted clip's map")
+    tau = FIXED_TIME_CONSTANT_S if base == "fixed" else SUPPORT_TIME_CONSTANT_S
+    return replay_model(rc.robot, rc.rmap, support=(tau, 1.0))
+
+
+def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Base = "free",
+                    tracked: Tracked | None = None) -> dict[str, Any]:  # fmt: skip
+    """Track the clip in physics (or take ``tracked``, a run of :func:`track`); returns
+    tracking errors, ``upright``, ``time_to_fall_s``, contact counts and the ``base`` it had
+    (see the module docstring)."""
+    run = tracked or track(rc, control_period_s, base)
+    model, qpos, measured = run.model, run.reference[: len(run.measured)], run.measured
+    adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+    floating = robot_info(rc.robot).floating
+    base_id = model.body(robot_info(rc.robot).base_body).id
+    err = _frame_errors(model, qpos, measured, rc)
+    err_base = _frame_errors(model, qpos, measured, rc, base_id)
     out: dict[str, Any] = {
         "dynamic_tracking_error_median_m": float(np.median(err)) if err.size else None,
         "dynamic_tracking_error_max_m": float(err.max()) if err.size else None,
         "dynamic_tracking_error_base_frame_median_m": (
             float(np.median(err_base)) if err.size else None),
         "dynamic_tracking_error_base_frame_max_m": float(err_base.max()) if err.size else None,
-        "dynamic_joint_error_median_rad": float(np.median(np.abs(measured[:, env.qpos_adr]
-                                                                 - q[: len(measured)]))),
-        "dynamic_self_collision_steps": int(self_steps),
+        "dynamic_joint_error_median_rad": (
+            float(np.median(np.abs(measured[:, adr] - qpos[:, adr]))) if err.size else None),
+        "dynamic_self_collision_steps": _self_contact_steps(model, measured),
         "control_period_s": control_period_s,
-        "base": base if floating else "fixed",
+        "base": run.base if floating else "fixed",
     }  # fmt: skip
     if floating:
-        out["upright"] = bool(lowest_cos >= UPRIGHT_COS and unstable is None)
-        out["base_tilt_max_deg"] = float(np.degrees(np.arccos(np.clip(ref_cos, -1, 1))))
-        out["base_tilt_from_reference_max_deg"] = float(
-            np.degrees(np.arccos(np.clip(lowest_cos, -1, 1)))
-        )
-    if unstable:
-        out["unstable"] = unstable
+        out.update(_tilts(model, qpos, measured, base_id, control_period_s, run.unstable))
+    if run.unstable:
+        out["unstable"] = run.unstable
     return out
+
+
+def dynamic_replay(rc: RetargetedClip, control_period_s: float = 0.02, base: Base = "free"
+                   ) -> tuple[dict[str, Any], Tracked]:  # fmt: skip
+    """Track the clip in physics once: :func:`dynamic_metrics` plus, for a legged robot,
+    ``balance``, the per-step diagnosis of :class:`sim.replay.trace.PhysicsTrace` (first
+    steps of tipping, balance margins, contacts, servo lag); returns it and the run."""
+    from sim.replay.trace import PhysicsTrace
+
+    info = robot_info(rc.robot)
+    traces: list[PhysicsTrace] = []
+
+    def hook(env: Env, reference: np.ndarray) -> PhysicsTrace:
+        traces.append(PhysicsTrace(env, reference, info.base_body, info.foot_geoms))
+        return traces[-1]
+
+    run = track(rc, control_period_s, base, hook if info.floating else None)
+    out = dynamic_metrics(rc, control_period_s, base, tracked=run)
+    if traces:
+        out["balance"] = traces[0].summary(control_period_s)
+    return out, run
+
+
+def _tilts(model: mujoco.MjModel, ref: np.ndarray, got: np.ndarray, base_id: int,
+           control_period_s: float, unstable: str | None) -> dict[str, Any]:  # fmt: skip
+    """``upright``, the largest tilts [deg] and ``time_to_fall_s`` (None: no fall) of the
+    base in ``got`` against ``ref``."""
+    up_ref = _up_axes(model, ref, base_id)
+    up = _up_axes(model, got, base_id)
+    cos_ref = np.einsum("ij,ij->i", up, up_ref)
+    fell = np.flatnonzero(cos_ref < UPRIGHT_COS)
+    lowest = float(cos_ref.min()) if len(cos_ref) else 1.0
+    own = float(up[:, 2].min()) if len(up) else 1.0
+    return {
+        "upright": bool(lowest >= UPRIGHT_COS and unstable is None),
+        "time_to_fall_s": float(fell[0] * control_period_s) if fell.size else None,
+        "base_tilt_max_deg": float(np.degrees(np.arccos(np.clip(own, -1, 1)))),
+        "base_tilt_from_reference_max_deg": float(np.degrees(np.arccos(np.clip(lowest, -1, 1)))),
+    }
+
+
+def _self_contact_steps(model: mujoco.MjModel, qpos: np.ndarray) -> int:
+    """Configurations of ``qpos`` in which two robot geoms touch (contacts as MuJoCo finds
+    them in that configuration)."""
+    data = mujoco.MjData(model)
+    classes = GeomClasses(model)
+    n = 0
+    for qp in qpos:
+        data.qpos[:] = qp
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        n += count_contacts(data, classes).self_ > 0
+    return n
 
 
 def _frame_errors(model: mujoco.MjModel, ref: np.ndarray, got: np.ndarray, rc: RetargetedClip,

@@ -59,6 +59,10 @@ class RetargetConfig:
         stage2_iterations: IK steps of the position stage per frame.
         max_stretch: Most a frame's duration may be stretched by the velocity limit [-].
         damping: Levenberg-Marquardt damping of the QP [-].
+        first_frame_damping: The same on the first frame, solved from home without speed
+            bounds: far from its targets the lighter damping overshoots and the steps
+            alternate between two poses instead of converging, and the second frame then
+            jumps to the pose the first should have had.
         collision_margin_m: Smallest distance kept between robot collision geoms [m].
         collision_detection_m: Distance under which a geom pair enters the QP [m].
         ik_rate_hz: Clip frames solved per second [Hz] (every frame of a clip recorded at
@@ -78,6 +82,8 @@ class RetargetConfig:
     max_stretch: float = param(4.0, "most one frame may be slowed by the velocity limit", ge=1,
                                le=100)  # fmt: skip
     damping: float = param(1e-3, "damping of the IK QP", ge=0, le=10)
+    first_frame_damping: float = param(0.05, "damping of the IK QP on the first frame (from "
+                                       "home)", ge=0, le=10)  # fmt: skip
     collision_margin_m: float = param(0.005, "distance kept between robot geoms [m]", ge=0, le=0.1)
     collision_detection_m: float = param(0.025, "geom pairs nearer than this enter the IK [m]",
                                          gt=0, le=0.5)  # fmt: skip
@@ -192,6 +198,7 @@ class Retargeter:
                             for k in self._lockable}  # fmt: skip
         self._costs = (self._stage_costs(0), self._stage_costs(1))
         self._stats = _Stats()
+        self._damping = self.cfg.damping
 
     def _floor_limit(self) -> CollisionLimit | FloorLimit:
         pairs = floor_pairs(self.model)
@@ -268,12 +275,14 @@ class Retargeter:
             pinned &= {k for k in pinned if locked[k]}  # lifted off: free again
             self._hold(pinned)
             landing = [k for k in self._lockable if locked[k] and k not in pinned]
+            self._damping = self.cfg.first_frame_damping if i == 0 else self.cfg.damping
             if i == 0:  # the way from home to the first pose is no part of the clip: no speed
                 self._solve(_FIRST_FRAME_ITERATIONS, dt, False, pinned)
             else:
                 self._solve(iters, dt, True, pinned)
             if landing:
                 self._land(traj, f, landing, dt, pinned, first=i == 0)
+            self._damping = self.cfg.damping
             for k in landing:
                 self._pin_here(k)
                 pinned.add(k)
@@ -353,7 +362,7 @@ class Retargeter:
         box = self.box.bounds(self.conf.q, dt, speed)
         v: np.ndarray | None
         try:
-            v = solve_step(self.conf, tasks, dt, box, self.limits, cons, self.cfg.damping)
+            v = solve_step(self.conf, tasks, dt, box, self.limits, cons, self._damping)
         except mink.NoSolutionFound:
             v = self._step_fallback(tasks, dt, box, cons) if cons else None
             if v is None:
@@ -372,7 +381,7 @@ class Retargeter:
         for lim in colliders:
             lim.relaxed = True
         try:
-            return solve_step(self.conf, tasks, dt, box, self.limits, cons, self.cfg.damping)
+            return solve_step(self.conf, tasks, dt, box, self.limits, cons, self._damping)
         except mink.NoSolutionFound:
             pass
         finally:
@@ -381,7 +390,7 @@ class Retargeter:
         self._stats.releases += 1
         try:
             return solve_step(self.conf, [*tasks, *_heavy(cons)], dt, box, self.limits, (),
-                              self.cfg.damping)  # fmt: skip
+                              self._damping)  # fmt: skip
         except mink.NoSolutionFound:
             return None
 

@@ -11,6 +11,7 @@ import pytest
 
 from hardware.log import load_log
 from robopfnn.cli import main
+from robopfnn.cli.replay import joint_speeds
 from robopfnn.motion.clip import load_clip
 
 
@@ -51,3 +52,23 @@ def test_bad_flags_are_one_line_errors(
     assert "--speed" in capsys.readouterr().err
     assert main(["replay", str(bvh), "--port", "/dev/null", "--dry-run"]) == 2
     assert "at most one of --port P or --dry-run" in capsys.readouterr().err
+
+
+def test_dynamic_replay_of_a_legged_robot_says_when_and_why_it_tips(
+    shared_mocap: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bvh = shared_mocap / "bandai1" / "data" / "dataset-1_bye_normal_001.bvh"
+    out, video = tmp_path / "r.json", tmp_path / "r.mp4"
+    code = main(["replay", str(bvh), "--robot", "biped", "--end", "1.0", "--mode", "dynamic",
+                 "--json", str(out), "--video", str(video), "--no-progress"])  # fmt: skip
+    assert code == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    summary = json.loads(out.read_text())
+    for key in ("time_to_fall_s", "balance_violations", "balance_margin_min_m", "upright"):
+        assert key in line and key in summary
+    assert line["time_to_fall_s"] is None and line["upright"]  # a wave in place stands
+    balance = summary["balance"]
+    assert balance["steps"] == 51 and balance["time_to_fall_s"] is None
+    assert set(balance["first_step"]) >= {"tilt_over_10_deg", "cop_at_edge", "self_contact"}
+    assert set(balance["lag_median_rad"]) == set(joint_speeds("biped"))  # one per servo
+    assert video.stat().st_size > 1000
