@@ -10,6 +10,7 @@ posture (``sim.arm.task.ArmStage.move_goal``).
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING
@@ -18,6 +19,7 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
+from robopfnn.geometry import wrap_angle
 from sim.arm.scenes import SceneConfig, random_scene, scene_from_seed
 from sim.scene import Obstacle, Scene, compile_scene
 from sim.task import DEFAULT_SCENE_SEED
@@ -73,8 +75,6 @@ def scene_for_goal(
     Raises:
         ConfigError: malformed, unreachable or obstructed goal, or a bad obstacle count.
     """
-    from sim.arm.expert import solve_position_ik
-
     if obstacles is not None and not 0 <= obstacles <= 12:
         raise ConfigError(f"--obstacles must be in 0..12, got {obstacles}")
     if goal is None:
@@ -90,7 +90,7 @@ def scene_for_goal(
         raise ConfigError(f"unreachable goal {tuple(g)}: it is below the floor (z < 0)")
     base = default_scene(robot)
     model = compile_scene(Scene(robot, (), tuple(g), base.q_start))
-    q_goal = solve_position_ik(model, g, np.asarray(base.q_start))
+    q_goal = goal_witness(model, g, np.asarray(base.q_start))
     if q_goal is None:
         raise ConfigError(
             f"unreachable goal {tuple(float(x) for x in g)}: the arm's end effector cannot get "
@@ -111,6 +111,51 @@ def scene_for_goal(
     return random_scene(
         robot, np.random.default_rng(s), SceneConfig(), goal=g, q_goal=q_goal, n_obstacles=n, seed=s
     )
+
+
+def goal_witness(model: mujoco.MjModel, goal: np.ndarray, q_start: np.ndarray) -> np.ndarray | None:
+    """A posture ``(n,)`` [rad] reaching ``goal`` ``(3,)`` [m] (kinematic IK, limits, no
+    obstacles), or None: solved from the start turned to face the goal (:func:`turned_to`)
+    first, then from the start as it is. Turned first, a goal behind the base is reached the
+    way a person expects, the arm swung round, rather than bent back over its shoulder (what
+    the least change from the home pose gives), and a ``--obstacles`` draw keeps clear of
+    that posture (random obstacles keep clear of the start and the witness)."""
+    from sim.arm.expert import solve_position_ik
+
+    starts = [q for q in (turned_to(model, goal, q_start), q_start) if q is not None]
+    for q0 in starts:
+        q = solve_position_ik(model, goal, q0)
+        if q is not None:
+            return q
+    return None
+
+
+def turned_to(model: mujoco.MjModel, goal: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    """``q`` with its first joint turned so that the end effector's azimuth about that joint is
+    the goal's (clipped to the range its actuator can be sent to), where the first joint is a
+    hinge about the vertical; None where it is not (nothing to turn)."""
+    from sim.robot import EE_SITE
+
+    jnt = int(model.actuator_trnid[0, 0])
+    if model.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_HINGE:
+        return None
+    data = mujoco.MjData(model)
+    adr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+    data.qpos[adr] = q
+    mujoco.mj_kinematics(model, data)
+    axis, anchor = data.xaxis[jnt], data.xanchor[jnt]
+    if abs(axis[2]) < 0.99:
+        return None
+    ee = data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, EE_SITE)]
+    turn = wrap_angle(math.atan2(goal[1] - anchor[1], goal[0] - anchor[0])
+                      - math.atan2(ee[1] - anchor[1], ee[0] - anchor[0]))  # fmt: skip
+    out = np.array(q, dtype=float)
+    out[0] = q[0] + np.sign(axis[2]) * turn
+    if model.actuator_ctrllimited[0]:  # where the servo can be sent
+        out[0] = np.clip(out[0], *model.actuator_ctrlrange[0])
+    elif model.jnt_limited[jnt]:
+        out[0] = np.clip(out[0], *model.jnt_range[jnt])
+    return out
 
 
 def obstacle_clash(goal: np.ndarray, obstacles: Sequence[Obstacle]) -> tuple[int, str] | None:
@@ -198,8 +243,6 @@ def arm_scene_from_spec(spec: SceneSpec) -> Scene:
     Raises:
         ConfigError: what is wrong, naming the key.
     """
-    from sim.arm.expert import solve_position_ik
-
     if spec.start:
         raise ConfigError("start.x/y/yaw place a legged robot; the arm's base is fixed "
                           "(give start.joints)")  # fmt: skip
@@ -223,7 +266,7 @@ def arm_scene_from_spec(spec: SceneSpec) -> Scene:
     if spec.goal_joints is not None:
         q_goal = _joints(spec.goal_joints, home, "goal.joints")
     else:
-        solved = solve_position_ik(model, g, np.asarray(q_start))
+        solved = goal_witness(model, g, np.asarray(q_start))
         if solved is None:
             raise ConfigError(f"goal: {tuple(float(x) for x in g)} is out of the arm's reach")
         q_goal = tuple(float(v) for v in solved)
