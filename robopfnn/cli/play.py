@@ -10,6 +10,7 @@ from typing import Any
 
 from robopfnn.cli._commands import LIVE_SOURCES
 from robopfnn.cli._paths import chosen_model, in_file, model_file, out_file
+from robopfnn.cli._play_character import add_character_flag
 from robopfnn.errors import ConfigError
 from robopfnn.params import bounded
 
@@ -35,7 +36,8 @@ def register(sub: Any) -> None:
         "with the mouse (double-click it, then Ctrl+right-drag); --json keeps, per goal, "
         "whether and when it was reached.",
     )
-    p.add_argument("--robot", choices=task_names(), default="quadruped", help="robot [quadruped]")
+    p.add_argument("--robot", choices=task_names(), help="robot [quadruped]")
+    add_character_flag(p)
     p.add_argument(
         "--scene",
         type=in_file(),
@@ -125,6 +127,11 @@ def _play(args: argparse.Namespace) -> int:
 
     if args.video and not args.headless:
         raise ConfigError("--video records a headless run: add --headless")
+    if args.character is not None:
+        from robopfnn.cli._play_character import play_character
+
+        return play_character(args)
+    args.robot = args.robot or "quadruped"
     task = task_for(args.robot)
     if task.takes_goal_moves:
         return play_goals(args, task)

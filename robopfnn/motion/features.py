@@ -21,6 +21,10 @@ Outputs ``Y``:
 
 ``P`` is the phase at ``t``. Only frames whose whole trajectory window (at ``t`` and ``t + 1``)
 lies inside the clip give rows, as in the original; shorter clips give none.
+
+``meta["character"]`` holds what a character runtime needs beyond the layouts (the skeleton,
+the clips' own bone lengths, foot sliding, joint and speed ranges):
+:func:`robopfnn.motion.mocap_figures.character_reference`.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from robopfnn.geometry import TWO_PI
 from robopfnn.layout import Layout
 from robopfnn.motion.clip import UP_AXIS, Clip, common_label_kinds, ground, label_vocabulary, mirror
 from robopfnn.motion.clip import resample as resample_clip
+from robopfnn.motion.mocap_figures import character_reference
 from robopfnn.motion.trajectory import local_trajectory, root_motion, sample_offsets, to_root_frame
 
 log = logging.getLogger(__name__)
@@ -181,6 +186,8 @@ def build_dataset(clips: Sequence[Clip], config: FeatureConfig | None = None) ->
             f"no clip is longer than the trajectory window ({spec.offsets.min()}..+"
             f"{spec.offsets.max()} frames + 1)"
         )
+    x_all = np.concatenate(xs)
+    joint_pos = x_all[:, in_layout.slice("joint_pos")].reshape(len(x_all), spec.n_joints, 3)
     meta = {
         "robot": cfg.robot or f"mocap-{first.skeleton}",
         "skeleton": first.skeleton,
@@ -194,9 +201,14 @@ def build_dataset(clips: Sequence[Clip], config: FeatureConfig | None = None) ->
         "mirrored": cfg.mirror,
         "sources": [c.source for c in clips],
         "skipped_short": skipped,
+        "character": {
+            **character_reference(clips, joint_pos, spec.vocab),
+            "trajectory_offsets": spec.offsets.tolist(),
+            "label_vocabulary": {k: list(v) for k, v in spec.vocab.items()},
+        },
     }
     return Dataset(
-        X=np.concatenate(xs).astype(np.float32),
+        X=x_all.astype(np.float32),
         Y=np.concatenate(ys).astype(np.float32),
         P=np.concatenate(ps).astype(np.float32),
         input_layout=in_layout,

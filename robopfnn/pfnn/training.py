@@ -604,6 +604,8 @@ def _train(
         final_train_mse=progress.history[-1]["train_mse"] if progress.history else math.nan,
         stopped_early=stopped_early,
     )
+    if "character" in dataset.meta:  # a mocap character's skeleton and reference figures
+        summary["character"] = dataset.meta["character"]
     model = _export(net, rows, dataset, robot, joint_names, period_s, summary, data_hash)
     if is_main:
         save_model(model, out_dir / MODEL_FILE)
