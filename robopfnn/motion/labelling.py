@@ -24,6 +24,7 @@ from robopfnn.motion.bvh import BVH, read_bvh
 from robopfnn.motion.clip import UP_AXIS, Clip, mirror_pairs, with_labels
 from robopfnn.motion.contacts import (
     ContactConfig,
+    FootContacts,
     FootGroup,
     detect_contacts,
     fit_ground,
@@ -161,7 +162,8 @@ def label_bvh(bvh: BVH, config: LabelConfig | None = None, source: str | Path = 
     floor = fit_ground(pos, foot_joints, fps, UP_AXIS, cfg.contacts)
     pos = pos.copy()
     pos[..., UP_AXIS] -= floor
-    contacts = detect_contacts(pos, groups, fps, cfg.contacts, UP_AXIS)
+    found = detect_contacts(pos, rot, names, parents, groups, fps, cfg.contacts, UP_AXIS)
+    contacts = found.feet
 
     root_pos = pos[:, root].copy()
     root_pos[:, UP_AXIS] = 0.0
@@ -172,6 +174,7 @@ def label_bvh(bvh: BVH, config: LabelConfig | None = None, source: str | Path = 
         "ground_offset_m": floor,
         "root_joint": names[root],
         "source_fps": fps,
+        **contact_meta(found),
     }
     if skeleton == "biped":
         phase = biped_phase(contacts[:, 0], contacts[:, 1], fps, cfg.phase)
@@ -199,6 +202,25 @@ def label_bvh(bvh: BVH, config: LabelConfig | None = None, source: str | Path = 
     if source:
         labels.update(_bandai_labels(source, clip.n_frames))
     return with_labels(clip, labels)
+
+
+def contact_meta(found: FootContacts) -> dict[str, Any]:
+    """What a clip records of its contact detection: the leg length and thresholds, and per
+    foot its contact points (names, heel offset in the ankle's frame [m]) and the share of
+    frames each point is in contact."""
+    th = found.thresholds
+    return {
+        "contact_leg_m": round(found.leg_m, 4),
+        "contact_thresholds": {k: round(v, 4) for k, v in vars(th).items()},
+        "contact_points": {
+            fp.name: {
+                "points": list(fp.point_names),
+                "heel_offset_m": [round(float(x), 4) for x in fp.heel_offset],
+                "contact_fraction": [round(float(x), 3) for x in c.mean(axis=0)],
+            }
+            for fp, c in zip(found.points, found.point_contacts, strict=True)
+        },
+    }
 
 
 def _facing(

@@ -19,7 +19,7 @@ from robopfnn.motion.clip import (
     resample,
     save_clip,
 )
-from robopfnn.motion.contacts import ContactConfig, FootGroup, detect_contacts, fit_ground, onsets
+from robopfnn.motion.contacts import FootGroup, detect_contacts, fit_ground, onsets
 from robopfnn.motion.phase_label import (
     biped_phase,
     cycle_boundaries,
@@ -210,11 +210,18 @@ def _stepping_foot(n: int, fps: float, period_s: float, offset: float) -> np.nda
 def test_contacts_and_ground_fit_on_a_stepping_foot() -> None:
     fps, n = 60.0, 600
     foot = _stepping_foot(n, fps, 1.0, 0.0)
-    pos = np.stack([foot, foot + np.array([0, 0.08, 0])], axis=1)  # toe and ankle
+    hips = foot * [1, 0, 0] + [0.1, 0.9, 0.0] + np.linspace(0, 6, n)[:, None] * [0, 0, 1]
+    # toe, ankle 8 cm above it, and hips with two children (the leg's top)
+    up = np.array([0.0, 1.0, 0.0])
+    pos = np.stack([foot, foot + 0.08 * up, hips, hips + 0.3 * up], axis=1)
+    parents = np.array([1, 2, -1, 2])
+    rot = np.tile(np.eye(3), (n, 4, 1, 1))
     floor = fit_ground(pos, [0, 1], fps)
     assert floor == pytest.approx(0.02, abs=1e-6)
     pos[..., 1] -= floor
-    c = detect_contacts(pos, [FootGroup("Foot", (0, 1))], fps, ContactConfig())[:, 0]
+    names = ("Toe", "Foot", "Hips", "Spine")
+    found = detect_contacts(pos, rot, names, parents, [FootGroup("Foot", (1, 0))], fps)
+    c = found.feet[:, 0]
     truth = np.mod(np.arange(n) / fps, 1.0) >= 0.5
     assert np.mean(c == truth) > 0.9
     np.testing.assert_allclose(np.diff(onsets(c)), 60, atol=2)

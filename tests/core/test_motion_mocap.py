@@ -205,7 +205,7 @@ def test_mirrored_walk_swaps_contacts(bandai: dict[str, Clip]) -> None:
     m = mirror(clip)
     groups = foot_groups(m.joint_names, m.parents, "biped")
     # contacts detected from scratch on the mirrored motion = the original's, left <-> right
-    again = detect_contacts(m.positions, groups, m.fps)
+    again = detect_contacts(m.positions, m.rotations, m.joint_names, m.parents, groups, m.fps).feet
     assert np.mean(again == clip.contacts[:, ::-1]) > 0.99
     phase = biped_phase(again[:, 0], again[:, 1], m.fps)
     err = np.angle(np.exp(1j * (phase - m.phase)))
