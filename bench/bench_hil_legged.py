@@ -23,10 +23,13 @@ truly within the tolerance, upright, no obstacle contact) and ``drift_median_fra
 drift at the end over the distance walked, the route's length from the start).
 
 ``--pose-source sim`` adds motion capture from the rig's truth (10 Hz, 1 cm noise, 50 ms
-delay) fused into deploy's odometry (``deploy --pose-source``).
+delay) fused into deploy's base state (``deploy --pose-source``). ``--estimator`` chooses
+deploy's base-state estimator (``deploy --estimator``: ``ekf``, the Kalman filter of
+``sim.legged.ekf``, or ``odometry``; default: deploy's).
 
 Usage: python bench/bench_hil_legged.py [--robot quadruped|biped] [--scenes 10]
-    [--first 1000000] [--max-step R] [--pose-source none|sim] [--json F]
+    [--first 1000000] [--max-step R] [--pose-source none|sim] [--estimator ekf|odometry]
+    [--json F]
 """
 
 from __future__ import annotations
@@ -65,9 +68,10 @@ def _free_port() -> int:
 
 
 def _deploy(robot: str, seed: int, out: Path, max_step: float, limit_s: float,
-            pose_source: bool = False) -> dict[str, Any]:  # fmt: skip
+            pose_source: bool = False, estimator: str | None = None) -> dict[str, Any]:  # fmt: skip
     truth = out / f"truth_{seed}.json"
-    rig_args, deploy_args = ["--state-out", str(truth)], []
+    rig_args = ["--state-out", str(truth)]
+    deploy_args = [] if estimator is None else ["--estimator", estimator]
     if pose_source:  # motion capture from the simulation's truth: 10 Hz, 1 cm, 50 ms
         url = f"udp://127.0.0.1:{_free_port()}"
         rig_args += ["--pose-to", url, "--pose-rate", "10", "--pose-noise", "0.01",
@@ -119,6 +123,8 @@ def main() -> int:
     ap.add_argument("--pose-source", choices=("none", "sim"), default="none",
                     help="sim: the rig sends the simulated base's true pose (10 Hz, 1 cm noise, "
                          "50 ms delay) and deploy fuses it (--pose-source udp://...)")
+    ap.add_argument("--estimator", choices=("ekf", "odometry"), default=None,
+                    help="deploy's base-state estimator (deploy --estimator; default: deploy's)")
     ap.add_argument("--json", type=Path, default=Path("bench_hil_legged.json"))
     args = ap.parse_args()
     max_step = MAX_STEP[args.robot] if args.max_step is None else args.max_step
@@ -128,7 +134,8 @@ def main() -> int:
         for seed in range(args.first, args.first + args.scenes):
             r = _rollout(args.robot, seed, out)
             limit_s, walked_m = _time_limit(args.robot, seed)
-            d = _deploy(args.robot, seed, out, max_step, limit_s, args.pose_source == "sim")
+            d = _deploy(args.robot, seed, out, max_step, limit_s, args.pose_source == "sim",
+                        args.estimator)
             d["walked_m"] = walked_m
             rows.append({"seed": seed, "rollout": r, "deploy": d})
             print(f"seed {seed}: rollout {'ok  ' if r['success'] else 'FAIL'} "
@@ -146,6 +153,7 @@ def main() -> int:
                   and not x["deploy"]["obstacle_contact_ticks"] for x in rows)  # fmt: skip
     result = {
         "robot": args.robot, "pose_source": args.pose_source, "scenes": len(rows),
+        "estimator": args.estimator or _default_estimator(),
         "rollout_successes": len(both),
         "max_step_rad": max_step,
         "estimated_success": sum(x["deploy"]["success"] for x in rows),
@@ -164,6 +172,13 @@ def main() -> int:
           f"{result['drift_m']['median'] * 100:.1f} cm ({fractions[len(fractions) // 2]:.1%} "
           f"of the way), max {drifts[-1] * 100:.1f} cm; {args.json}")
     return 0
+
+
+def _default_estimator() -> str:
+    """The base-state estimator deploy uses unless told."""
+    from sim.legged.ekf import DEFAULT_ESTIMATOR
+
+    return DEFAULT_ESTIMATOR
 
 
 def _time_limit(robot: str, seed: int) -> tuple[float, float]:

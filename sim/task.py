@@ -412,11 +412,17 @@ class Task(ABC, Generic[ObsT, FeatT, ExpT]):
         raise ConfigError(f"the {self.robot}'s {self.name} task takes no --goal")
 
     def deploy_source(
-        self, stage: Stage[ObsT, FeatT, ExpT], model_path: Path | None, *, dry_run: bool = False
+        self,
+        stage: Stage[ObsT, FeatT, ExpT],
+        model_path: Path | None,
+        *,
+        dry_run: bool = False,
+        estimator: str | None = None,
     ) -> PFNNTargetSource:
         """The target source ``deploy`` streams on ``stage``: the PFNN of ``model_path`` (None:
         the shipped one) fed the measured state; ``dry_run``: into a mock rig without a real
-        base state.
+        base state; ``estimator``: the name of a floating base's state estimator (None: the
+        task's default).
 
         Raises:
             ConfigError: the task cannot be deployed.

@@ -276,6 +276,10 @@ def _register_deploy(sub: Subparsers) -> None:
                    help="a legged robot: absolute poses of the base (motion capture, a camera, "
                         "a localiser) as datagrams of hardware.pose_source, fused into the "
                         "odometry; binds to loopback unless HOST is given")
+    p.add_argument("--estimator", default=None, metavar="NAME",
+                   help="a legged robot's base state on the rig: 'ekf' (a Kalman filter of the "
+                        "IMU and the stance feet's leg kinematics) or 'odometry' (the IMU's "
+                        "attitude and leg odometry) [the task's default: odometry]")
     p.set_defaults(func=_cmd_deploy)
 
 
@@ -605,12 +609,15 @@ def _model_rate_hz(robot: str, model_path: Path | None) -> float:
 
 
 
-def _pfnn_source(robot: str, scene: Scene, model_path: Path | None, dry_run: bool = False) -> Any:
-    """The task's PFNN target source on ``scene`` (:meth:`sim.task.Task.deploy_source`)."""
+def _pfnn_source(robot: str, scene: Scene, model_path: Path | None, dry_run: bool = False,
+                 estimator: str | None = None) -> Any:  # fmt: skip
+    """The task's PFNN target source on ``scene`` (:meth:`sim.task.Task.deploy_source`), its
+    base state by ``estimator`` where one is named."""
     from sim.registry import task_for
 
     task = task_for(robot)
-    return task.deploy_source(task.stage(scene), model_path, dry_run=dry_run)
+    named = {} if estimator is None else {"estimator": estimator}
+    return task.deploy_source(task.stage(scene), model_path, dry_run=dry_run, **named)
 
 
 def _require_sim_seam() -> None:
@@ -761,6 +768,9 @@ def _check_deploy_flags(args: argparse.Namespace, flags: SceneFlags) -> None:
         raise ConfigError("--model drives the PFNN controller; --trajectory streams a file instead")
     if args.fault and not args.dry_run:
         raise ConfigError("--fault only works with --dry-run")
+    if args.estimator is not None and (args.trajectory is not None or not _floating(args.robot)):
+        raise ConfigError("--estimator chooses how a legged robot's PFNN knows its base: it "
+                          "needs a legged robot and no --trajectory")
     if args.trajectory is not None and (flags.obstacles or args.scene is not None):
         raise ConfigError("--obstacles places obstacles around a goal: it needs --goal")
     check_output_file(args.log, (".csv",), beside=(".png", ".json"))
@@ -782,7 +792,7 @@ def _deploy_source(args: argparse.Namespace, flags: SceneFlags, dflags: DeployFl
     scene = _scene(args.robot, args.goal, flags, args.scene)
     assert scene is not None
     model = chosen_model(args.model)
-    source = _pfnn_source(args.robot, scene, model, args.dry_run)
+    source = _pfnn_source(args.robot, scene, model, args.dry_run, args.estimator)
     rate = dflags.rate or _model_rate_hz(args.robot, model)
     what = (f"PFNN to goal {', '.join(f'{v:.3f}' for v in scene.goal)}"
             + (f" (scene seed {flags.scene_seed})" if flags.scene_seed is not None else ""))
@@ -818,7 +828,7 @@ def _commanded_source(args: argparse.Namespace, flags: SceneFlags, dflags: Deplo
     task = task_for(args.robot)
     scene = _scene(args.robot, None, flags, args.scene) or task.command_scene(0)
     model = chosen_model(args.model)
-    inner = _pfnn_source(args.robot, scene, model, args.dry_run)
+    inner = _pfnn_source(args.robot, scene, model, args.dry_run, args.estimator)
     ranges = inner.stage.command_ranges()
     named = timeline_or_live(args.commands, ranges)
     if named is None and args.commands == "gamepad":

@@ -32,6 +32,7 @@ from robopfnn.controller import (
     arm_input_layout,
     arm_output_layout,
 )
+from robopfnn.errors import ConfigError
 from robopfnn.layout import Layout
 from sim.arm import features as feats
 from sim.arm.expert import Expert, ExpertConfig, stuck_window
@@ -393,7 +394,10 @@ class ArmReachTask(Task[ArmObservation, ArmFeatureConfig, ExpertConfig]):
         model_path: Path | None,
         *,
         dry_run: bool = False,
+        estimator: str | None = None,
     ) -> PFNNTargetSource:
+        if estimator is not None:
+            raise ConfigError(f"the {self.robot} has a fixed base: no base state to estimate")
         return PFNNTargetSource(stage, stage.pfnn(model_path))
 
     def layouts(self, features: Any) -> tuple[Layout, Layout]:

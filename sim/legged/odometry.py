@@ -4,7 +4,9 @@
 IMU's attitude and gyro and integrates :class:`LegOdometry` from the measured joints, the
 stance feet those the PFNN predicts in contact among the lowest, its height from the scene's
 floor (:func:`floor_height`); :class:`StandingBase` holds the base at the scene's start (a dry
-run). Each is a :class:`sim.deploy.BaseStateSource`.
+run); :class:`PoseFused` corrects either with an absolute pose. Each is a
+:class:`sim.deploy.BaseStateSource`; :mod:`sim.legged.ekf` fuses the same measurements, the
+IMU's accelerometer as well, in a Kalman filter.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import mujoco
@@ -23,6 +26,19 @@ from robopfnn.geometry import quat_to_rpy, rpy_to_quat
 from sim.deploy import AttitudeSensor, BaseState, free_joint
 from sim.robot import OBSTACLE_GROUP
 from sim.task import Policy, Stage
+
+
+def stance_feet(bottoms: np.ndarray, predicted: np.ndarray | None, band_m: float) -> np.ndarray:
+    """``(F,)`` True for the feet taken to stand on the ground: those whose lowest points'
+    heights ``bottoms`` ``(F,)`` [m] lie within ``band_m`` [m] of the lowest one's and, where
+    the controller predicts contacts ``(F,)`` (0..1), predicted in contact (the lowest alone
+    when the two agree on no foot)."""
+    low = bottoms <= bottoms.min() + band_m
+    if predicted is not None and len(predicted) == len(low):
+        both = low & (np.asarray(predicted) > 0.5)
+        if both.any():
+            return both
+    return low
 
 
 class StandingBase:
@@ -118,14 +134,9 @@ class LegOdometry:
 
     def stance(self, bottoms: np.ndarray) -> np.ndarray:
         """``(F,)`` True for the feet taken to stand on the ground, from their lowest points'
-        world heights ``(F,)`` [m] relative to the base."""
-        low = bottoms <= bottoms.min() + self.band_m
+        world heights ``(F,)`` [m] relative to the base (:func:`stance_feet`)."""
         predicted = None if self.contacts is None else self.contacts()
-        if predicted is not None and len(predicted) == len(low):
-            both = low & (np.asarray(predicted) > 0.5)
-            if both.any():
-                return both
-        return low
+        return stance_feet(bottoms, predicted, self.band_m)
 
     def update(self, quat: np.ndarray, gyro: np.ndarray, q: np.ndarray, dq: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -202,6 +213,17 @@ class ImuLegOdometry:
         return state
 
 
+class ImuBaseState(Protocol):
+    """A rig's base state around an IMU (:class:`ImuLegOdometry`,
+    :class:`sim.legged.ekf.ImuLegEkf`): the IMU is connected once the bus is open, and every
+    state it gave is kept."""
+
+    imu: AttitudeSensor | None
+    trace: list[BaseState]
+
+    def __call__(self, q: np.ndarray, dq: np.ndarray) -> BaseState: ...
+
+
 class PoseFeed(Protocol):
     """Where absolute poses come from (:class:`hardware.pose_source.UdpPoseListener`)."""
 
@@ -216,7 +238,8 @@ class PoseFused:
     are the odometry's.
 
     Args:
-        inner: The base state to correct (:class:`ImuLegOdometry`).
+        inner: The base state to correct (:class:`ImuLegOdometry`,
+            :class:`sim.legged.ekf.ImuLegEkf`).
         poses: The pose source.
         gain: Fraction of each pose's disagreement taken at once (1: jump to it).
         clock: The clock the poses' times are on [s] (Unix time).
@@ -230,7 +253,7 @@ class PoseFused:
 
     def __init__(
         self,
-        inner: ImuLegOdometry,
+        inner: ImuBaseState,
         poses: PoseFeed,
         gain: float = 0.5,
         clock: Callable[[], float] = time.time,
@@ -298,6 +321,57 @@ def floor_height(model: mujoco.MjModel) -> float | None:
     return max(heights) if heights else None
 
 
+@dataclass(frozen=True)
+class RigParts:
+    """What a rig's base state is built from, for a policy on a legged stage.
+
+    Attributes:
+        model: The stage's compiled model.
+        feet: The feet's geom ids ``(F,)``.
+        start: The base's start position ``(3,)`` [m] (the scene's).
+        start_quat: Its start orientation (w, x, y, z).
+        contacts: This tick's foot contacts the policy predicts ``(F,)`` (0..1), or None.
+        dt: The control period [s].
+        floor_z: The floor's height [m] (:func:`floor_height`).
+    """
+
+    model: mujoco.MjModel
+    feet: tuple[int, ...]
+    start: np.ndarray
+    start_quat: np.ndarray
+    contacts: Callable[[], np.ndarray | None]
+    dt: float
+    floor_z: float | None
+
+
+def rig_parts(stage: Stage[Any, Any, Any], policy: Policy[Any],
+              control_period_s: float | None = None) -> RigParts:  # fmt: skip
+    """:class:`RigParts` of ``policy`` on ``stage``: the contacts are its controller's
+    (the legged PFNN predicts them).
+
+    Raises:
+        ConfigError: the robot has no free base or the stage no feet.
+    """
+    model = stage.model
+    free = free_joint(model)
+    if free < 0:
+        raise ConfigError("a base state is for a floating-base robot")
+    adr = int(model.jnt_qposadr[free])
+    feet = getattr(getattr(stage, "spec", None), "foot_geoms", None)
+    if not feet:
+        raise ConfigError("a rig's base state needs the robot's feet (a legged task's stage)")
+    controller = getattr(policy, "controller", None)
+
+    def contacts() -> np.ndarray | None:
+        c = getattr(controller, "contacts", None)
+        return None if c is None else np.asarray(c)
+
+    dt = control_period_s or stage.task.rollout_config().settings().control_period_s
+    return RigParts(model, tuple(feet), np.array(model.qpos0[adr : adr + 3]),
+                    np.array(model.qpos0[adr + 3 : adr + 7]), contacts, float(dt),
+                    floor_height(model))  # fmt: skip
+
+
 def imu_odometry(
     stage: Stage[Any, Any, Any],
     policy: Policy[Any],
@@ -307,21 +381,6 @@ def imu_odometry(
     """The rig's base state for ``policy`` on ``stage``: ``imu``'s attitude and gyro, leg
     odometry from the scene's start with the stance feet the policy predicts (where it
     predicts contacts: the legged PFNN does) among the lowest ones."""
-    model = stage.model
-    free = free_joint(model)
-    if free < 0:
-        raise ConfigError("a base state is for a floating-base robot")
-    adr = int(model.jnt_qposadr[free])
-    feet = getattr(getattr(stage, "spec", None), "foot_geoms", None)
-    if not feet:
-        raise ConfigError("leg odometry needs the robot's feet (a legged task's stage)")
-    controller = getattr(policy, "controller", None)
-
-    def contacts() -> np.ndarray | None:
-        c = getattr(controller, "contacts", None)
-        return None if c is None else np.asarray(c)
-
-    dt = control_period_s or stage.task.rollout_config().settings().control_period_s
-    odometry = LegOdometry(model, feet, np.array(model.qpos0[adr : adr + 3]), dt, contacts,
-                           floor_z=floor_height(model))
-    return ImuLegOdometry(imu, odometry, np.array(model.qpos0[adr + 3 : adr + 7]))
+    r = rig_parts(stage, policy, control_period_s)
+    odometry = LegOdometry(r.model, r.feet, r.start, r.dt, r.contacts, floor_z=r.floor_z)
+    return ImuLegOdometry(imu, odometry, r.start_quat)

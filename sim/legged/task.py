@@ -40,6 +40,7 @@ from sim.env import GeomClasses
 from sim.legged import kernels
 from sim.legged.biped_expert import BipedExpert, BipedExpertConfig
 from sim.legged.dynamics import DynamicsRanges
+from sim.legged.ekf import rig_base_state
 from sim.legged.features import (
     BaseHistory,
     LeggedFeatureConfig,
@@ -51,7 +52,7 @@ from sim.legged.features import (
     legged_output_layout,
 )
 from sim.legged.guide import CommandGuide, FloorGuide
-from sim.legged.odometry import StandingBase, imu_odometry
+from sim.legged.odometry import StandingBase
 from sim.legged.quadruped_expert import (
     LeggedState,
     QuadrupedExpert,
@@ -721,11 +722,13 @@ class LeggedWalkTask(Task[LeggedObservation, LeggedFeatureConfig, LeggedExpertCo
         model_path: Path | None,
         *,
         dry_run: bool = False,
+        estimator: str | None = None,
     ) -> PFNNTargetSource:
         """The PFNN after a stand-up: the servos are limp until the bus is configured, so the
         robot first ramps to the scene's start pose (:class:`StandUp`); its base state from
-        the rig's IMU and leg odometry (the IMU is connected once the bus is open), or, in a
-        dry run, held at the scene's start (:class:`StandingBase`)."""
+        the rig's IMU and leg kinematics by ``estimator`` (:func:`sim.legged.ekf.rig_base_state`:
+        ``"ekf"``, ``"odometry"``; None: the default; the IMU is connected once the bus is
+        open), or, in a dry run, held at the scene's start (:class:`StandingBase`)."""
         dt = self.rollout_config().control_period_s
         stand = StandUp(np.asarray(stage.scene.q_start, dtype=float), dt)
         log.info("standing up to the start pose for %.1f s before the PFNN walks", stand.ticks * dt)
@@ -734,7 +737,7 @@ class LeggedWalkTask(Task[LeggedObservation, LeggedFeatureConfig, LeggedExpertCo
             log.warning("dry run of a legged robot: its base is held at the scene's start pose")
             base: BaseStateSource = StandingBase(stage.model)
         else:
-            base = imu_odometry(stage, policy)
+            base = rig_base_state(stage, policy, estimator)
         return PFNNTargetSource(stage, policy, base_state=base, stand_up=stand)
 
     def layouts(self, features: Any) -> tuple[Layout, Layout]:
