@@ -31,10 +31,10 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError, SimulationError
-from sim.env import Env, EnvConfig, GeomClasses, count_contacts
+from sim.env import Env, EnvConfig
 from sim.replay.balance import BalanceFeedback, base_rates
 from sim.replay.maps import SUPPORT_BODY, replay_model
-from sim.replay.metrics import frame_positions
+from sim.replay.metrics import frame_positions, self_collision_frames
 from sim.replay.pipeline import RetargetedClip
 from sim.replay.timing import resample
 from sim.robot import robot_info
@@ -160,7 +160,7 @@ def dynamic_metrics(rc: RetargetedClip, control_period_s: float = 0.02, base: Ba
         "dynamic_tracking_error_base_frame_max_m": float(err_base.max()) if err.size else None,
         "dynamic_joint_error_median_rad": (
             float(np.median(np.abs(measured[:, adr] - qpos[:, adr]))) if err.size else None),
-        "dynamic_self_collision_steps": _self_contact_steps(model, measured),
+        "dynamic_self_collision_steps": self_collision_frames(model, measured),
         "control_period_s": control_period_s,
         "base": run.base if floating else "fixed",
     }  # fmt: skip
@@ -208,20 +208,6 @@ def _tilts(model: mujoco.MjModel, ref: np.ndarray, got: np.ndarray, base_id: int
         "base_tilt_max_deg": float(np.degrees(np.arccos(np.clip(own, -1, 1)))),
         "base_tilt_from_reference_max_deg": float(np.degrees(np.arccos(np.clip(lowest, -1, 1)))),
     }
-
-
-def _self_contact_steps(model: mujoco.MjModel, qpos: np.ndarray) -> int:
-    """Configurations of ``qpos`` in which two robot geoms touch (contacts as MuJoCo finds
-    them in that configuration)."""
-    data = mujoco.MjData(model)
-    classes = GeomClasses(model)
-    n = 0
-    for qp in qpos:
-        data.qpos[:] = qp
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        n += count_contacts(data, classes).self_ > 0
-    return n
 
 
 def _frame_errors(model: mujoco.MjModel, ref: np.ndarray, got: np.ndarray, rc: RetargetedClip,
