@@ -39,9 +39,15 @@ import mujoco
 import numpy as np
 
 from robopfnn.errors import ConfigError
-from robopfnn.geometry import quat_to_rpy, rpy_to_quat
+from robopfnn.geometry import quat_to_rpy
 from sim.deploy import AttitudeSensor, BaseState, free_joint
-from sim.legged.odometry import ImuBaseState, imu_odometry, rig_parts, stance_feet
+from sim.legged.odometry import (
+    ImuBaseState,
+    imu_odometry,
+    read_aligned,
+    rig_parts,
+    stance_feet,
+)
 from sim.task import Policy, Stage
 
 N_BASE = 15
@@ -510,14 +516,8 @@ class ImuLegEkf:
     def _reading(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(gyro, specific force, attitude (w, x, y, z), attitude base -> world) of the IMU
         now, yaw turned."""
-        if self.imu is None:
-            raise ConfigError("the IMU of the base state was never connected")
-        r = self.imu.read()
-        rpy = np.asarray(r.rpy, dtype=float).copy()
-        if self.ekf is None:
-            self._yaw_offset = self.start_yaw - rpy[2]
-        rpy[2] += self._yaw_offset
-        quat = rpy_to_quat(rpy)
+        first = None if self.ekf is None else self._yaw_offset
+        r, quat, self._yaw_offset = read_aligned(self.imu, self.start_yaw, first)
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, quat)
         return np.asarray(r.gyro, float), np.asarray(r.acc, float), quat, rot.reshape(3, 3)

@@ -198,19 +198,31 @@ class ImuLegOdometry:
         self.trace: list[BaseState] = []
 
     def __call__(self, q: np.ndarray, dq: np.ndarray) -> BaseState:
-        if self.imu is None:
-            raise ConfigError("the IMU of the base state was never connected")
-        r = self.imu.read()
-        rpy = np.asarray(r.rpy, dtype=float).copy()
-        if self._yaw_offset is None:
-            self._yaw_offset = self.start_yaw - rpy[2]
-        rpy[2] += self._yaw_offset
-        quat = rpy_to_quat(rpy)
+        r, quat, self._yaw_offset = read_aligned(self.imu, self.start_yaw, self._yaw_offset)
         gyro = np.asarray(r.gyro, dtype=float)
         position, velocity = self.odometry.update(quat, gyro, q, dq)
         state = BaseState(position=position, quat=quat, lin_vel=velocity, gyro=gyro)
         self.trace.append(state)
         return state
+
+
+def read_aligned(
+    imu: AttitudeSensor | None, start_yaw: float, yaw_offset: float | None
+) -> tuple[Any, np.ndarray, float]:
+    """One reading of ``imu``, its attitude as a quaternion (w, x, y, z) with the yaw turned
+    by ``yaw_offset`` [rad] (None: the offset that puts this reading's yaw at ``start_yaw``),
+    and that offset: ``(reading, quat, offset)``.
+
+    Raises:
+        ConfigError: the IMU was never connected.
+    """
+    if imu is None:
+        raise ConfigError("the IMU of the base state was never connected")
+    r = imu.read()
+    rpy = np.asarray(r.rpy, dtype=float).copy()
+    offset = start_yaw - rpy[2] if yaw_offset is None else yaw_offset
+    rpy[2] += offset
+    return r, rpy_to_quat(rpy), offset
 
 
 class ImuBaseState(Protocol):
