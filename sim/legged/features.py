@@ -174,18 +174,25 @@ class LeggedFeatureSpec:
         return len(self.qpos_adr)
 
 
+_ROUND = (int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_CAPSULE))
+
+
 @dataclass(frozen=True)
 class HeightPrims:
-    """The static geoms the height rays can hit, when every one is a plane, a box or an
-    upright cylinder (the legged scenes): a vertical ray's first hit is then the highest top
-    under the point, computed for all rays at once instead of one ``mj_ray`` each (the same
-    surfaces; any other geom, a height field say, leaves the rays to ``mj_ray``).
+    """The static geoms the height rays can hit, when every one is a plane, a box, an
+    upright cylinder or an upright capsule (the legged scenes): a vertical ray's first hit is
+    then the highest top under the point, computed for all rays at once instead of one
+    ``mj_ray`` each (the same surfaces; any other geom, a height field say, leaves the rays to
+    ``mj_ray``).
 
     Attributes:
         plane_z: Height of each plane (horizontal) [m].
         box_pos, box_rot, box_half: Boxes' centres ``(B, 3)``, world-from-box rotations
             ``(B, 3, 3)`` and half sizes ``(B, 3)`` [m].
-        cyl_pos, cyl_radius, cyl_half: Upright cylinders' centres, radii and half heights [m].
+        cyl_pos, cyl_radius, cyl_half: Upright cylinders' and capsules' centres, radii and
+            half heights of their straight part [m].
+        cyl_cap: 1 for a capsule (a hemisphere of the radius on top: a ray ``r`` from the
+            axis meets it ``sqrt(radius^2 - r^2)`` above the straight part), 0 for a cylinder.
     """
 
     plane_z: np.ndarray
@@ -195,6 +202,7 @@ class HeightPrims:
     cyl_pos: np.ndarray
     cyl_radius: np.ndarray
     cyl_half: np.ndarray
+    cyl_cap: np.ndarray
 
     @staticmethod
     def of(model: mujoco.MjModel, groups: np.ndarray) -> HeightPrims | None:
@@ -212,8 +220,9 @@ class HeightPrims:
                 planes.append(float(data.geom_xpos[g][2]))
             elif kind == int(mujoco.mjtGeom.mjGEOM_BOX) and abs(rot[2, 2] - 1.0) < 1e-12:
                 boxes.append((data.geom_xpos[g].copy(), rot.copy(), model.geom_size[g].copy()))
-            elif kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER) and abs(rot[2, 2] - 1.0) < 1e-12:
-                cyls.append((data.geom_xpos[g].copy(), model.geom_size[g].copy()))
+            elif kind in _ROUND and abs(rot[2, 2] - 1.0) < 1e-12:
+                cyls.append((data.geom_xpos[g].copy(), model.geom_size[g].copy(),
+                             float(kind == int(mujoco.mjtGeom.mjGEOM_CAPSULE))))  # fmt: skip
             else:
                 return None
         return HeightPrims(
@@ -224,6 +233,7 @@ class HeightPrims:
             cyl_pos=np.array([c[0] for c in cyls]).reshape(-1, 3),
             cyl_radius=np.array([c[1][0] for c in cyls]),
             cyl_half=np.array([c[1][1] for c in cyls]),
+            cyl_cap=np.array([c[2] for c in cyls]),
         )
 
     def tops(self, xy: np.ndarray, z0: float) -> np.ndarray | None:
@@ -245,8 +255,9 @@ class HeightPrims:
             top = np.maximum(top, z.max(axis=1))
         if len(self.cyl_pos):
             r = np.linalg.norm(xy[:, None, :] - self.cyl_pos[None, :, :2], axis=2)
-            z = np.where(r <= self.cyl_radius[None], (self.cyl_pos[:, 2] + self.cyl_half)[None],
-                         -np.inf)  # fmt: skip
+            dome = self.cyl_cap[None] * np.sqrt(np.maximum(self.cyl_radius[None] ** 2 - r**2, 0))
+            z = np.where(r <= self.cyl_radius[None],
+                         (self.cyl_pos[:, 2] + self.cyl_half)[None] + dome, -np.inf)  # fmt: skip
             if np.any(z >= z0):
                 return None
             top = np.maximum(top, z.max(axis=1))
@@ -469,7 +480,8 @@ def terrain_heights(
         if kernels.sample_heights(
             np.ascontiguousarray(samples), np.asarray(pose, dtype=float), cfg.side_m, z0,
             cfg.probe_m, cfg.drop_m, prims.plane_z, prims.box_pos, prims.box_rot,
-            prims.box_half, prims.cyl_pos, prims.cyl_radius, prims.cyl_half, out,
+            prims.box_half, prims.cyl_pos, prims.cyl_radius, prims.cyl_half, prims.cyl_cap,
+            out,
         ):  # fmt: skip
             return out
     c, s = math.cos(pose[2]), math.sin(pose[2])

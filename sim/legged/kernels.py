@@ -342,13 +342,14 @@ def sample_heights(
     cyl_pos: np.ndarray,
     cyl_radius: np.ndarray,
     cyl_half: np.ndarray,
+    cyl_cap: np.ndarray,
     out: np.ndarray,
 ) -> bool:
     """Terrain heights under the trajectory samples, as
     :func:`sim.legged.features.terrain_heights` with its
     :meth:`~sim.legged.features.HeightPrims.tops`: rays straight down from height ``z0``
     under each sample and ``side_m`` to its right and left, against planes, boxes and upright
-    cylinders.
+    cylinders and capsules (``cyl_cap`` 1: a hemisphere on top).
 
     Args:
         samples: ``(n, 4)`` root-frame samples; ``pose`` the root pose ``(x, y, yaw)``.
@@ -384,8 +385,10 @@ def sample_heights(
                     best = max(best, z)
             for k in range(len(cyl_pos)):
                 rx, ry = px - cyl_pos[k, 0], py - cyl_pos[k, 1]
-                if math.sqrt(rx * rx + ry * ry) <= cyl_radius[k]:
-                    z = cyl_pos[k, 2] + cyl_half[k]
+                r2 = rx * rx + ry * ry
+                if math.sqrt(r2) <= cyl_radius[k]:
+                    dome = math.sqrt(max(cyl_radius[k] * cyl_radius[k] - r2, 0.0))
+                    z = cyl_pos[k, 2] + cyl_half[k] + cyl_cap[k] * dome
                     if z >= z0:
                         return False
                     best = max(best, z)

@@ -19,7 +19,8 @@ from robopfnn.cli._scene import resolve_scene
 from robopfnn.errors import ConfigError
 from sim import robot as robotlib
 from sim.arm.scenes import _Checker
-from sim.legged.features import LeggedFeatureConfig, base_pose, obstacle_fan
+from sim.legged import kernels
+from sim.legged.features import LeggedFeatureConfig, base_pose, obstacle_fan, terrain_heights
 from sim.legged.route import obstacle_footprint
 from sim.registry import task_for
 from sim.rollout import run_episode
@@ -311,6 +312,43 @@ def test_the_ray_fan_sees_a_capsule_and_the_route_goes_round_it(tmp_path: Path) 
     )
     clear = obstacle_footprint(LEGGED_CAPSULE).distance(dense)
     assert clear.min() >= route.inflate - 1e-6  # round the post, never through it
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_height_rays_meet_a_capsules_dome_as_mj_ray_does(
+    compiled: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Low posts of both round kinds, rays straight down all over them: the heights the
+    primitives give at once (the compiled kernel, or numpy without numba) are one mj_ray's
+    per point, on the capsules' domes too."""
+    if compiled and not kernels.AVAILABLE:
+        pytest.skip("numba is not installed")
+    monkeypatch.setattr(kernels, "AVAILABLE", compiled)
+    task = task_for("quadruped")
+    posts = (Obstacle("capsule", (0.8, 0.0, 0.1), (0.1, 0.04, 0.0)),
+             Obstacle("capsule", (1.2, 0.3, 0.07), (0.06, 0.02, 0.0)),
+             Obstacle("cylinder", (1.0, -0.3, 0.05), (0.08, 0.05, 0.0)))  # fmt: skip
+    scene = replace(task.scene(1_000_000), obstacles=posts)
+    stage: Any = task.stage(scene)
+    assert stage.spec.height_prims is not None  # capsules no longer leave the rays to mj_ray
+    assert stage.spec.height_prims.cyl_cap.tolist() == [1.0, 1.0, 0.0]
+    rays = replace(stage.spec, height_prims=None)
+    data = mujoco.MjData(stage.model)
+    mujoco.mj_resetDataKeyframe(stage.model, data, 0)
+    mujoco.mj_forward(stage.model, data)
+    rng = np.random.default_rng(3)
+    domes = 0
+    for _ in range(40):
+        pose = np.r_[rng.uniform(0.6, 1.4), rng.uniform(-0.5, 0.5), rng.uniform(-3, 3)]
+        ang = rng.uniform(-3, 3, 12)
+        samples = np.column_stack([rng.normal(0, 0.1, (12, 2)), np.cos(ang), np.sin(ang)])
+        fast = terrain_heights(stage.model, data, stage.spec, samples, pose, task.features)
+        slow = terrain_heights(stage.model, data, rays, samples, pose, task.features)
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-9)
+        base_z = float(data.xpos[stage.spec.base_body][2])
+        tops = fast + base_z  # world heights of what each ray met
+        domes += int(np.sum((tops > 0.14 + 1e-6) & (tops < 0.24 - 1e-6)))  # on the big dome
+    assert domes > 0  # some rays met a dome, not its flat top
 
 
 def test_the_quadruped_walks_round_a_capsule(tmp_path: Path) -> None:

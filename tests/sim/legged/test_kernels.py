@@ -126,7 +126,8 @@ def test_a_ray_starting_inside_an_obstacle_falls_back_to_mj_ray() -> None:
     out = np.empty((12, 3))
     assert not kernels.sample_heights(
         samples, pose, cfg.side_m, z0, cfg.probe_m, cfg.drop_m, prims.plane_z, prims.box_pos,
-        prims.box_rot, prims.box_half, prims.cyl_pos, prims.cyl_radius, prims.cyl_half, out,
+        prims.box_rot, prims.box_half, prims.cyl_pos, prims.cyl_radius, prims.cyl_half,
+        prims.cyl_cap, out,
     )  # fmt: skip
     h = terrain_heights(stage.model, data, stage.spec, samples, pose, cfg)
     assert h[0, 1] == pytest.approx(-base_z, abs=1e-6)  # mj_ray from inside: the floor
