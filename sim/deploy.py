@@ -63,6 +63,14 @@ class BaseStateSource(Protocol):
     def __call__(self, q: np.ndarray, dq: np.ndarray) -> BaseState: ...
 
 
+def stop_margin(base_state: object) -> float:
+    """How far inside the goal tolerance a deploy on ``base_state`` stops [m]: its
+    ``stop_margin_m`` where it states one (an estimator whose error tends to lie ahead along
+    the walk, :class:`sim.legged.ekf.ImuLegEkf`, or one an absolute pose bounds,
+    :class:`sim.legged.odometry.PoseFused`), else 0. The verdict keeps the tolerance."""
+    return float(getattr(base_state, "stop_margin_m", 0.0))
+
+
 class AttitudeSensor(Protocol):
     """An IMU that reports attitude and angular velocity (``hardware.opencr.OpenCRImu``)."""
 
@@ -141,7 +149,8 @@ class PFNNTargetSource:
         if not self._started:
             self.stage.begin(self.settings)
         obs = self.stage.observe(self.data, full=self._full)
-        if self.goal_stop and self.stage.judge(self.data, obs).error_m < self.tolerance_m:
+        stop_m = self.tolerance_m - stop_margin(self.base_state)
+        if self.goal_stop and self.stage.judge(self.data, obs).error_m < stop_m:
             return None
         if not self._started:
             self.policy.reset(obs)

@@ -279,7 +279,7 @@ def _register_deploy(sub: Subparsers) -> None:
     p.add_argument("--estimator", default=None, metavar="NAME",
                    help="a legged robot's base state on the rig: 'ekf' (a Kalman filter of the "
                         "IMU and the stance feet's leg kinematics) or 'odometry' (the IMU's "
-                        "attitude and leg odometry) [the task's default: odometry]")
+                        "attitude and leg odometry) [the task's default: ekf]")
     p.set_defaults(func=_cmd_deploy)
 
 
@@ -703,6 +703,11 @@ def _cmd_deploy(args: argparse.Namespace) -> int:
             if close is not None:
                 close()
     summary = result.summary()
+    base_state = getattr(source, "base_state", None)
+    if base_state is not None:  # how far inside the tolerance it stopped (sim.deploy.stop_margin)
+        from sim.deploy import stop_margin
+
+        summary["stop_margin_m"] = stop_margin(base_state)
     if poses is not None:
         summary["pose_source"] = {"accepted": poses.accepted, "dropped": dict(poses.dropped),
                                   "fused": source.base_state.used}  # fmt: skip
@@ -742,7 +747,6 @@ def _fuse_pose(args: argparse.Namespace, source: Any) -> Any:
 
     listener = UdpPoseListener(host, port)
     source.base_state = PoseFused(base, listener)
-    source.tolerance_m -= PoseFused.STOP_MARGIN_M  # the verdict stays the task's tolerance
     log.info("fusing absolute poses from udp://%s:%d; stopping %.0f cm inside the tolerance",
              host, listener.port, 100 * PoseFused.STOP_MARGIN_M)  # fmt: skip
     return listener

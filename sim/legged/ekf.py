@@ -476,7 +476,20 @@ class ImuLegEkf:
         band_m: Height band above the lowest foot that counts as on the ground [m].
         clock: The time now [s], read each tick (a rig's ticks run late at times: the filter
             propagates over the time that passed); None: every tick ``dt``.
+        max_stop_margin_m: The most :attr:`stop_margin_m` may be [m].
     """
+
+    DRIFT_FRACTION = 0.03
+    """The filter's error along the walk, as a fraction of the distance its estimate walked,
+    that a deploy allows for: the drift it is held to (on the physics rig's validation walks,
+    seeds 900,000..009, the error ahead of the truth reached 2.8 % on the biped and 2.6 % on
+    the quadruped but once, 6.7 %)."""
+
+    WAYPOINT_M = 0.05
+    """The spacing of the waypoints :attr:`walked_m` is measured through [m]."""
+
+    MIN_STOP_MARGIN_M = 0.02
+    """The least :attr:`stop_margin_m` [m] (the fused pose's, for a walk just begun)."""
 
     def __init__(
         self,
@@ -491,6 +504,7 @@ class ImuLegEkf:
         floor_z: float | None = None,
         band_m: float = 0.01,
         clock: Callable[[], float] | None = None,
+        max_stop_margin_m: float = 0.075,
     ) -> None:
         self.imu = imu
         self.kinematics = kinematics
@@ -511,7 +525,22 @@ class ImuLegEkf:
         self._stance = np.zeros(len(kinematics.feet), bool)
         self._foot_rot = np.tile(np.eye(3), (len(kinematics.feet), 1, 1))  # world, last tick
         self._soles = np.zeros((len(kinematics.feet), 3))  # centre -> lowest point, last tick
+        self.max_stop_margin_m = float(max_stop_margin_m)
+        self.walked_m = 0.0
+        """How far the estimate has moved on the floor [m]: its path through waypoints at
+        least :attr:`WAYPOINT_M` apart (the trunk's sway within a stride is no walk)."""
+        self._waypoint = self.start[:2].copy()
         self.trace: list[BaseState] = []
+
+    @property
+    def stop_margin_m(self) -> float:
+        """How far inside the goal tolerance a deploy on this estimate stops [m]
+        (:func:`sim.deploy.stop_margin`): the filter's error lies ahead along the walk (a
+        stance foot slips back), so a deploy stopping at the tolerance stopped short.
+        :attr:`DRIFT_FRACTION` of :attr:`walked_m`, at least :attr:`MIN_STOP_MARGIN_M` and at
+        most ``max_stop_margin_m``."""
+        margin = max(self.DRIFT_FRACTION * self.walked_m, self.MIN_STOP_MARGIN_M)
+        return min(margin, self.max_stop_margin_m)
 
     def _reading(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(gyro, specific force, attitude (w, x, y, z), attitude base -> world) of the IMU
@@ -577,6 +606,10 @@ class ImuLegEkf:
         state = BaseState(
             position=ekf.x.position.copy(), quat=quat, lin_vel=ekf.x.velocity.copy(), gyro=gyro
         )
+        step = float(np.linalg.norm(state.position[:2] - self._waypoint))
+        if step >= self.WAYPOINT_M:
+            self.walked_m += step
+            self._waypoint = state.position[:2].copy()
         self.trace.append(state)
         return state
 
@@ -591,11 +624,15 @@ def imu_ekf(
 ) -> ImuLegEkf:
     """The filter of ``policy`` on ``stage`` (:class:`ImuLegEkf`): ``imu``'s readings and the
     stance feet the policy predicts (where it predicts contacts: the legged PFNN does) among
-    the lowest, from the scene's start, on its floor, in its gravity; ``clock`` as there."""
+    the lowest, from the scene's start, on its floor, in its gravity; ``clock`` as there.
+    Its stop margin is at most half the task's goal tolerance: the legged PFNNs close in on
+    a goal nearer than their demonstrations went (which end 10 cm from it; in rollout physics
+    both reached 5 cm of the goal on 10 of 10 validation scenes, 900,000..009)."""
     r = rig_parts(stage, policy, control_period_s)
+    tolerance = stage.task.rollout_config().settings().tolerance_m
     return ImuLegEkf(imu, FootKinematics(r.model, r.feet), r.start, r.start_quat, r.dt,
                      np.array(r.model.opt.gravity), r.contacts, noise, r.floor_z,
-                     clock=clock)  # fmt: skip
+                     clock=clock, max_stop_margin_m=0.5 * tolerance)  # fmt: skip
 
 
 def _rig_ekf(stage: Stage[Any, Any, Any], policy: Policy[Any]) -> ImuBaseState:
@@ -612,11 +649,12 @@ ESTIMATORS: dict[str, Callable[[Stage[Any, Any, Any], Policy[Any]], ImuBaseState
 }
 """A rig's base-state estimators by name: this filter, on the rig's clock; the IMU's attitude
 with leg odometry (:func:`sim.legged.odometry.imu_odometry`)."""
-DEFAULT_ESTIMATOR = "odometry"
-"""The estimator a deploy uses unless told otherwise. On the physics rig the filter drifts
-half as far, but its error lies ahead along the walk, so a deploy that stops on its estimate
-stops short: the biped ended truly within the tolerance on 0 of 10 held-out scenes with it,
-8 of 10 with the odometry (docs/benchmarks.md); the filter is chosen by name."""
+DEFAULT_ESTIMATOR = "ekf"
+"""The estimator a deploy uses unless told otherwise: the filter. On the physics rig it drifts
+half as far as the odometry (2 % of the way against 3-6 %), and with its stop margin
+(:attr:`ImuLegEkf.stop_margin_m`) the trunk ends truly within the tolerance as often or more
+(validation scenes 900,000..009: biped 10 of 10 with either, quadruped 9 of 10 against the
+odometry's 1 of 10; docs/benchmarks.md)."""
 
 
 def rig_base_state(stage: Stage[Any, Any, Any], policy: Policy[Any],

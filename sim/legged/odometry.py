@@ -259,9 +259,9 @@ class PoseFused:
     """
 
     STOP_MARGIN_M = 0.02
-    """How far inside the goal tolerance a deploy fused so should stop [m]: the fused
-    estimate is good to about 1 cm on the physics rig (drift median 0.7-0.8 cm, max 1.6 cm),
-    so where the estimate is inside by this much, so is the truth."""
+    """How far inside the goal tolerance a deploy fused so stops [m] (:attr:`stop_margin_m`):
+    the fused estimate is good to about 1 cm on the physics rig (drift median 0.7-0.8 cm, max
+    1.6 cm), so where the estimate is inside by this much, so is the truth."""
 
     def __init__(
         self,
@@ -281,6 +281,12 @@ class PoseFused:
         self._times: list[float] = []
         self._xy: list[np.ndarray] = []
         self.trace: list[BaseState] = []
+
+    @property
+    def stop_margin_m(self) -> float:
+        """How far inside the goal tolerance a deploy on this estimate stops [m]
+        (:func:`sim.deploy.stop_margin`): :attr:`STOP_MARGIN_M`, whatever the inner one's."""
+        return self.STOP_MARGIN_M
 
     @property
     def imu(self) -> AttitudeSensor | None:

@@ -264,3 +264,35 @@ def test_a_silent_command_source_stops_the_robot_on_the_physics_rig(tmp_path: Pa
     after = np.linalg.norm(xy[-1] - xy[-50])  # the last second, stopped
     assert walked > 0.05 and after < 0.5 * walked  # from a stand, the blend ramps up
     assert np.array(where)[-1][2] > 0.75 * stage.standing_z  # standing
+
+
+class _HeldAt:
+    """A base state held still at ``position``, stating a stop margin."""
+
+    def __init__(self, position: np.ndarray, quat: np.ndarray, stop_margin_m: float) -> None:
+        from sim.deploy import BaseState
+
+        self.state = BaseState(np.asarray(position, float), np.asarray(quat, float),
+                               np.zeros(3), np.zeros(3))  # fmt: skip
+        self.stop_margin_m = stop_margin_m
+
+    def __call__(self, q: np.ndarray, dq: np.ndarray) -> Any:
+        return self.state
+
+
+@pytest.mark.parametrize(("margin_m", "stops"), [(0.0, True), (0.02, True), (0.05, False)])
+def test_a_deploy_stops_inside_the_tolerance_by_its_estimators_margin(
+    margin_m: float, stops: bool
+) -> None:
+    """The trunk estimated 12 cm from the goal: inside the 15 cm tolerance, so a deploy on an
+    estimate with no margin (or 2 cm) has arrived; one whose estimator states 5 cm walks on."""
+    scene = TASK.scene(SEED)
+    stage = TASK.stage(scene)
+    model = stage.model
+    goal = np.asarray(scene.goal[:2], float)
+    start = np.array(model.qpos0[0:3])
+    away = (start[:2] - goal) / np.linalg.norm(start[:2] - goal)
+    base = _HeldAt(np.r_[goal + 0.12 * away, start[2]], model.qpos0[3:7], margin_m)
+    source = PFNNTargetSource(stage, stage.pfnn(), base_state=base)
+    q = np.asarray(scene.q_start, float)
+    assert (source(q, np.zeros_like(q)) is None) == stops

@@ -226,7 +226,10 @@ def _walked(robot: str, seed: int, terrain_m: float = 0.0) -> dict[str, Any]:
 
     result = run_episode(scene, policy, task.rollout_config(), stage=stage, on_frame=hook)
     assert result.success
-    return {**err, "walked": float(stage.route.length(np.asarray(scene.start[:2])))}
+    ekf = bases["ekf"]
+    assert isinstance(ekf, E.ImuLegEkf)
+    return {**err, "walked": float(stage.route.length(np.asarray(scene.start[:2]))),
+            "estimate_walked": ekf.walked_m, "stop_margin": ekf.stop_margin_m}  # fmt: skip
 
 
 def test_the_ekf_follows_the_quadrupeds_walk_where_odometry_drifts() -> None:
@@ -238,6 +241,10 @@ def test_the_ekf_follows_the_quadrupeds_walk_where_odometry_drifts() -> None:
     w = _walked("quadruped", 900_000)
     assert w["ekf"] < 0.03 * w["walked"] < w["odometry"]
     assert w["attitude"] < 0.005  # the IMU's attitude to a few register units
+    # the estimate walked the route (a walk sways round it), so a deploy would stop the most
+    # inside the tolerance it may: half of it, 7.5 cm
+    assert w["walked"] < w["estimate_walked"] < 1.2 * w["walked"]
+    assert w["stop_margin"] == pytest.approx(0.075)
 
 
 def test_what_the_ekf_reaches_on_the_bipeds_walk() -> None:
@@ -273,6 +280,8 @@ def test_the_rig_estimator_is_chosen_by_name() -> None:
         rig_base_state(stage, policy, "kalman")
     source = task.deploy_source(stage, None, estimator="odometry")
     assert isinstance(source.base_state, ImuLegOdometry)
+    assert DEFAULT_ESTIMATOR == "ekf"  # the filter, with its stop margin (docs/benchmarks.md)
+    assert isinstance(task.deploy_source(stage, None).base_state, E.ImuLegEkf)
     with pytest.raises(ConfigError, match="fixed base"):
         arm = task_for("arm")
         arm.deploy_source(arm.stage(arm.scene(0)), None, estimator="ekf")
@@ -297,6 +306,18 @@ def test_the_ekf_attitude_is_the_imus_turned_to_the_start_heading() -> None:
     assert np.allclose(s.quat * np.sign(s.quat[0]), rpy_to_quat(quat_to_rpy(start_quat)))
     assert np.linalg.norm(s.position[:2] - stage.model.qpos0[0:2]) < 1e-4
     assert np.abs(s.lin_vel).max() < 1e-3
+    assert base.walked_m < 1e-3 and base.stop_margin_m == E.ImuLegEkf.MIN_STOP_MARGIN_M
+
+
+def test_the_stop_margin_grows_with_the_walk_up_to_its_bound() -> None:
+    """3 % of the distance the estimate walked, between 2 cm and half the tolerance."""
+    task = task_for("biped")
+    stage = task.stage(task.scene(900_000))
+    base = E.imu_ekf(stage, stage.pfnn())
+    assert base.max_stop_margin_m == pytest.approx(0.075)  # the biped's tolerance: 15 cm
+    for walked, margin in ((0.0, 0.02), (0.5, 0.02), (1.0, 0.03), (2.0, 0.06), (4.0, 0.075)):
+        base.walked_m = walked
+        assert base.stop_margin_m == pytest.approx(margin)
 
 
 def test_deploy_takes_an_estimator_for_a_legged_robot_only(
