@@ -18,6 +18,7 @@ from the target [deg] and the first steps of the physics trace (``sim.replay.tra
 kinematic ``balance_violations`` per clip; then the falls per variant.
 
     OMP_NUM_THREADS=1 python bench/bench_replay_balance.py --robot biped [--clips N]
+        [--variants clip quarter_speed ...] [--no-ik-balance]
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from sim.replay.maps import load_map, replay_model, shipped_map_path
 from sim.replay.metrics import balance_metrics
 from sim.replay.pipeline import RetargetedClip, retarget_clip
 from sim.replay.playback import track
+from sim.replay.retarget import RetargetConfig
 from sim.replay.trace import PhysicsTrace
 from sim.robot import robot_info
 
@@ -48,10 +50,15 @@ DOG = [("D1_007_KAN01_001", 1.0, 5.0), ("D1_009_KAN01_002", 4.1, 7.1),  # walk, 
        ("D1_006_KAN01_001", 2.0, 6.0), ("D1_001_KAN01_001", 14.0, 18.0)]  # fmt: skip
 
 
-def clips(robot: str) -> list[tuple[Path, float, float | None]]:
+WAVES = ("bye", "byebye")
+"""The Bandai contents the biped's figures are taken on (feet still, the upper body moving)."""
+
+
+def clips(robot: str, contents: tuple[str, ...] = WAVES) -> list[tuple[Path, float, float | None]]:
     if robot == "biped":
         data = MOCAP / "bandai1" / "data"
-        return [(p, 0.0, None) for p in sorted(data.glob("dataset-1_bye*_001.bvh"))]
+        return [(p, 0.0, None) for c in contents
+                for p in sorted(data.glob(f"dataset-1_{c}_*_001.bvh"))]  # fmt: skip
     return [(MOCAP / "dog" / f"{name}.bvh", a, b) for name, a, b in DOG]
 
 
@@ -72,6 +79,10 @@ def variants(rc: RetargetedClip) -> dict[str, RetargetedClip]:
         "from_frame_15": replace(rc, qpos=rc.qpos[15:], t_s=rc.t_s[15:] - rc.t_s[15]),
         "quarter_speed": replace(rc, t_s=rc.t_s * 4.0),
     }
+
+
+VARIANTS = ("clip", "hold_first", "servos_x3", "no_self_collision", "from_frame_15",
+            "quarter_speed", "balance")
 
 
 def play(rc: RetargetedClip, balance: bool = False) -> dict[str, Any]:
@@ -98,18 +109,36 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", choices=("biped", "quadruped"), default="biped")
     parser.add_argument("--clips", type=int, default=None, help="only the first N clips")
+    parser.add_argument("--contents", nargs="+", default=list(WAVES), metavar="C",
+                        help="the biped's Bandai contents (bye byebye bow guide respond call "
+                             "...) [bye byebye]")
+    parser.add_argument("--variants", nargs="+", default=None, metavar="NAME",
+                        help=f"only these variants (of {', '.join(VARIANTS)})")
+    parser.add_argument("--no-ik-balance", action="store_true",
+                        help="retarget without the IK's balance limit (RetargetConfig.balance)")
+    parser.add_argument("--ik-balance-margin", type=float, default=None, metavar="M",
+                        help="the balance limit's margin [m] (RetargetConfig.balance_margin_m)")
     args = parser.parse_args()
+    unknown = sorted(set(args.variants or ()) - set(VARIANTS))
+    if unknown:
+        parser.error(f"unknown variant(s) {', '.join(unknown)}; variants: {', '.join(VARIANTS)}")
+    cfg = RetargetConfig(balance=not args.no_ik_balance)
+    if args.ik_balance_margin is not None:
+        cfg = replace(cfg, balance_margin_m=args.ik_balance_margin)
     rmap = load_map(shipped_map_path(args.robot, "bandai" if args.robot == "biped" else "dog"))
     model = replay_model(args.robot, rmap)
     falls: Counter[str] = Counter()
-    todo = clips(args.robot)[: args.clips]
+    todo = clips(args.robot, tuple(args.contents))[: args.clips]
     for path, start, end in todo:
         rc = retarget_clip(crop(label_file(path), start, end), args.robot, model, rmap,
-                           joint_speeds(args.robot))  # fmt: skip
+                           joint_speeds(args.robot), cfg)  # fmt: skip
         name = path.stem + (f"@{start:g}-{end:g}" if end is not None else "")
-        print(json.dumps({"clip": name, **balance_metrics(rc)}), flush=True)
-        runs = {k: play(v) for k, v in variants(rc).items()}
-        runs["balance"] = play(rc, balance=True)
+        print(json.dumps({"clip": name, **balance_metrics(rc),
+                          "time_stretch": round(rc.time_stretch, 3)}), flush=True)  # fmt: skip
+        wanted = args.variants or VARIANTS
+        runs = {k: play(v) for k, v in variants(rc).items() if k in wanted}
+        if "balance" in wanted:
+            runs["balance"] = play(rc, balance=True)
         for k, r in runs.items():
             falls[k] += r["time_to_fall_s"] is not None
             print(json.dumps({"clip": name, "variant": k, **r}), flush=True)

@@ -22,6 +22,7 @@ from sim.replay.retarget import RetargetConfig, Retargeter
 from sim.replay.robot_frames import RobotFrames
 from sim.replay.targets import TargetTrajectory, build_targets
 from sim.replay.timing import stretched_times
+from sim.replay.zmp import balanced_times, support_and_com
 from sim.robot import actuated_joint_names, robot_info
 
 
@@ -105,6 +106,11 @@ def retarget_clip(
     v = np.array([joint_speeds.get(n, np.inf) for n in names])
     q = qpos[:, model.jnt_qposadr[model.actuator_trnid[:, 0]]]
     t_s = stretched_times(q, 1.0 / (clip.fps * speed), v)
+    if ik.balance is not None:  # slowed where its momentum would tip the robot
+        info = robot_info(robot)
+        com, hulls = support_and_com(model, qpos, model.body(info.base_body).id,
+                                     [model.geom(g).id for g in info.foot_geoms])  # fmt: skip
+        t_s = balanced_times(com, hulls, t_s, ik.cfg.zmp_margin_m, ik.cfg.max_stretch)
     return RetargetedClip(robot, model, qpos, t_s, traj, speed, result.qp_failures, shift,
                           result.ik_steps, result.pin_releases, rmap)  # fmt: skip
 

@@ -33,6 +33,7 @@ import numpy as np
 
 from robopfnn.errors import ConfigError
 from robopfnn.params import check_fields, param
+from sim.replay.balance_limit import BalanceLimit
 from sim.replay.collision import (
     CollisionLimit,
     FloorLimit,
@@ -45,7 +46,7 @@ from sim.replay.maps import RetargetMap, check_robot
 from sim.replay.pins import PointPin, pin_pose_here, pose_pin
 from sim.replay.step import JointBox, Posture, Target, solve_step
 from sim.replay.targets import TargetTrajectory
-from sim.robot import actuated_joint_names, home_key_id
+from sim.robot import actuated_joint_names, home_key_id, robot_info
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +76,17 @@ class RetargetConfig:
         touchdown_iterations: Extra IK steps (each one more step of time) to bring a foot
             that touches down onto its lock.
         lock_tolerance_m: Distance from its lock at which a landing foot is pinned [m].
+        balance: Keep a legged robot's whole-body centre of mass over its feet while all of
+            them stand (:class:`sim.replay.balance_limit.BalanceLimit`): a standing clip's
+            poses are held statically; a step (a foot in the air) is held by its motion, and
+            asking a walk's single support for static balance made the biped's walk worse
+            (169 frames outside the support polygon instead of 13, tracking error median
+            3 -> 16 mm). Where the motion's momentum would still tip it, the clip is
+            slowed (:func:`sim.replay.zmp.balanced_times`).
+        zmp_margin_m: How far inside the support polygon the zero-moment point is kept by
+            slowing the clip (with ``balance``) [m].
+        balance_margin_m: How far inside the support polygon's edges [m]: held still, poses
+            with 3.6-17 mm fell and poses with 30-36 mm stood (docs/benchmarks.md).
     """
 
     stage1_iterations: int = param(1, "IK steps of the orientation stage per frame", ge=0, le=50)
@@ -97,6 +109,11 @@ class RetargetConfig:
                                       ge=0, le=200)  # fmt: skip
     lock_tolerance_m: float = param(0.002, "a landing foot this near its lock is pinned [m]",
                                     gt=0, le=0.1)  # fmt: skip
+    balance: bool = param(True, "keep a legged robot's centre of mass over its stance feet")
+    zmp_margin_m: float = param(0.01, "how far inside the support polygon the zero-moment "
+                                "point is kept by slowing the clip [m]", ge=0, le=0.2)  # fmt: skip
+    balance_margin_m: float = param(0.035, "how far inside the stance feet's support polygon "
+                                    "the centre of mass is kept [m]", ge=0, le=0.2)  # fmt: skip
 
     def __post_init__(self) -> None:
         check_fields(self, "retarget")
@@ -179,7 +196,7 @@ class Retargeter:
         pairs = reachable_pairs(self.model, self_collision_pairs(self.model),
                                 self.cfg.collision_margin_m + _REACH_SLACK_M)  # fmt: skip
         self.box = JointBox(self.model, self.joint_speeds)
-        self.limits: list[CollisionLimit | FloorLimit] = []
+        self.limits: list[CollisionLimit | FloorLimit | BalanceLimit] = []
         if pairs:
             self.limits.append(CollisionLimit(
                 self.model, geom_pairs=[([a], [b]) for a, b in pairs],
@@ -188,6 +205,14 @@ class Retargeter:
             ))  # fmt: skip
         if self.floating:  # no part of a standing robot below the floor, whatever the clip
             self.limits.append(self._floor_limit())
+        self.balance: BalanceLimit | None = None
+        self._feet: list[int] = []
+        if self.floating and self.cfg.balance:
+            info = robot_info(robot)
+            self.balance = BalanceLimit(self.model, self.model.body(info.base_body).id,
+                                        self.cfg.balance_margin_m)  # fmt: skip
+            self._feet = [self.model.geom(g).id for g in info.foot_geoms]
+            self.limits.append(self.balance)
         self._lockable = [k for k, t in enumerate(rmap.targets) if t.contact is not None]
         self._pins = {k: PointPin(self.model, rmap.targets[k].frame, rmap.targets[k].frame_type)
                       for k in self._lockable}  # fmt: skip
@@ -287,6 +312,10 @@ class Retargeter:
                 self._pin_here(k)
                 pinned.add(k)
             self._hold(pinned)
+            if i == 0 and self.balance is not None and pinned:  # balanced where it stands
+                self._damping = self.cfg.first_frame_damping
+                self._solve(_FIRST_FRAME_ITERATIONS, dt, False, pinned)
+                self._damping = self.cfg.damping
             out[i] = self.conf.q
             if i and f - solved[i - 1] > 1 and self.cfg.between_iterations:
                 self._between(poses, solved[i - 1], f, out[i - 1], out[i], dt_frame,
@@ -343,7 +372,13 @@ class Retargeter:
         held = frozenset(self._pin_bodies[k] for k in pinned)
         fixed = frozenset(self._pin_bodies[k] for k in pinned if k in self._pose_pins)
         for lim in self.limits:
-            lim.held_bodies = held if isinstance(lim, FloorLimit) else fixed
+            if isinstance(lim, FloorLimit):
+                lim.held_bodies = held
+            elif isinstance(lim, CollisionLimit):
+                lim.held_bodies = fixed
+            else:  # the balance limit: over the feet, while the pins hold every one
+                down = [g for g in self._feet if self.model.geom_bodyid[g] in held]
+                lim.stance_geoms = down if len(down) == len(self._feet) else []
 
     def _pin_here(self, k: int) -> None:
         pin = self._pins[k]
@@ -374,10 +409,11 @@ class Retargeter:
     def _step_fallback(self, tasks: list[mink.Task], dt: float,
                        box: tuple[np.ndarray, np.ndarray], cons: list[mink.Task]
                        ) -> np.ndarray | None:  # fmt: skip
-        """A step the pins made infeasible: first with the collision limits relaxed (the
-        pins' drift correction moving a geom inside the margin), then with the pins held
-        as heavy soft tasks (a pinned leg at its range)."""
-        colliders = [lim for lim in self.limits if isinstance(lim, CollisionLimit)]
+        """A step the pins made infeasible: first with the collision and balance limits
+        relaxed (the pins' drift correction moving a geom inside the margin, the CoM held
+        back by the speed bounds), then with the pins held as heavy soft tasks (a pinned leg
+        at its range)."""
+        colliders = [lim for lim in self.limits if not isinstance(lim, FloorLimit)]
         for lim in colliders:
             lim.relaxed = True
         try:

@@ -139,6 +139,13 @@ def foot_floor_points(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[in
     return np.array(out).reshape(-1, 3)
 
 
+def sole_points(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int],
+                height_m: float = TOUCH_HEIGHT_M) -> np.ndarray:  # fmt: skip
+    """Points ``(K, 3)`` [m] each of the ``geoms`` would stand on, wherever its floor is: the
+    points within ``height_m`` of its own lowest one (as :func:`foot_floor_points`)."""
+    return foot_floor_points(model, data, geoms, down_m=np.inf, height_m=height_m)
+
+
 def _bottom_points(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> list[np.ndarray]:
     pos = data.geom_xpos[g]
     rot = data.geom_xmat[g].reshape(3, 3)
