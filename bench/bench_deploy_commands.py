@@ -10,7 +10,8 @@ For each held-out random timeline (seeds from ``--seed``, ``--seconds`` long, th
   dynamixel-sdk over its pseudo-terminal, the streaming loop at the model's rate with a step
   limit (default: the servos' no-load speed per tick, as ``bench_hil_legged.py``) and deploy's
   delay prediction, the stand-up, then :class:`sim.deploy.CommandedTargetSource`
-  with the 0.3 s watchdog, the base state from the IMU and leg odometry. The simulated trunk's
+  with the 0.3 s watchdog, the base state by ``--estimator`` (deploy's default: the Kalman
+  filter of the IMU and the leg kinematics). The simulated trunk's
   true pose is logged every tick after the stand-up.
 
 Both are judged by :func:`sim.steer.command_errors` (gait-cycle windows, 1 s after each change
@@ -46,7 +47,7 @@ from hardware.stream import StreamConfig, Streamer
 from robopfnn.command.sources import random_timeline
 from robopfnn.command.watchdog import CommandWatchdog
 from sim.deploy import CommandedTargetSource, PFNNTargetSource
-from sim.legged.odometry import imu_odometry
+from sim.legged.ekf import DEFAULT_ESTIMATOR, ESTIMATORS, rig_base_state
 from sim.legged.stand_up import StandUp
 from sim.physics_rig import physics_plant
 from sim.registry import task_for
@@ -67,7 +68,7 @@ def _rollout(task: Any, seed: int, seconds: float, model: Path | None) -> dict[s
 
 
 def _deploy(
-    task: Any, seed: int, seconds: float, model: Path | None, max_step: float
+    task: Any, seed: int, seconds: float, model: Path | None, max_step: float, estimator: str
 ) -> dict[str, Any]:
     scene = task.command_scene(seed)
     stage: Any = task.stage(scene)
@@ -78,7 +79,7 @@ def _deploy(
                                  plant=plant, devices=[VirtualOpenCR(source=plant.imu)])
     rig.start()
     policy = stage.pfnn(model)
-    base = imu_odometry(stage, policy)
+    base = rig_base_state(stage, policy, estimator)
     stand = StandUp(np.asarray(scene.q_start), dt)
     timeline = random_timeline(stage.command_ranges(), np.random.default_rng(seed), seconds)
     inner = PFNNTargetSource(stage, policy, base_state=base, stand_up=stand)
@@ -135,6 +136,8 @@ def main() -> None:
     ap.add_argument("--max-step", type=float, default=None,
                     help="the stream's step limit per tick [rad] (deploy --max-step; default: "
                          "the robot's slowest servo's no-load speed, as bench_hil_legged.py)")
+    ap.add_argument("--estimator", choices=sorted(ESTIMATORS), default=DEFAULT_ESTIMATOR,
+                    help="the base-state estimator (deploy --estimator) [%(default)s]")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     import mujoco
@@ -145,11 +148,12 @@ def main() -> None:
     eps: list[dict[str, Any]] = []
     for seed in range(args.seed, args.seed + args.episodes):
         r = _rollout(task, seed, args.seconds, args.model)
-        d = _deploy(task, seed, args.seconds, args.model, args.max_step)
+        d = _deploy(task, seed, args.seconds, args.model, args.max_step, args.estimator)
         eps.append({"seed": seed, "rollout": r, "deploy": d})
         print(seed, json.dumps({"rollout": r, "deploy": d}), flush=True)
     out: dict[str, Any] = {"robot": args.robot, "seconds": args.seconds, "episodes": eps,
-                           "max_step_rad": args.max_step, "mujoco": mujoco.__version__}  # fmt: skip
+                           "max_step_rad": args.max_step, "estimator": args.estimator,
+                           "mujoco": mujoco.__version__}  # fmt: skip
     for who in ("rollout", "deploy"):
         out[who] = {
             "velocity_error_median_mps": _median([e[who]["velocity_error_mps"] for e in eps]),

@@ -37,9 +37,9 @@ from robopfnn.cli.replay import crop, joint_speeds
 from robopfnn.motion.labelling import label_file
 from sim.replay.balance import BalanceFeedback
 from sim.replay.maps import load_map, replay_model, shipped_map_path
-from sim.replay.metrics import balance_metrics
+from sim.replay.metrics import balance_metrics, kinematic_metrics
 from sim.replay.pipeline import RetargetedClip, retarget_clip
-from sim.replay.playback import track
+from sim.replay.playback import dynamic_metrics, track
 from sim.replay.retarget import RetargetConfig
 from sim.replay.trace import PhysicsTrace
 from sim.robot import robot_info
@@ -94,11 +94,13 @@ def play(rc: RetargetedClip, balance: bool = False) -> dict[str, Any]:
         return traces[-1]
 
     fb = BalanceFeedback(rc.model, info.base_body, info.foot_geoms) if balance else None
-    track(rc, 0.02, "free", hook, balance=fb)
+    run = track(rc, 0.02, "free", hook, balance=fb)
     tr = traces[0]
     s = tr.summary(0.02)
+    dyn = dynamic_metrics(rc, 0.02, "free", tracked=run)
     return {
         "time_to_fall_s": s["time_to_fall_s"],
+        "base_frame_error_median_m": dyn["dynamic_tracking_error_base_frame_median_m"],
         "tilt_from_target_max_deg": round(float(np.nanmax(tr.tilt_from_reference_deg)), 1),
         "self_contact_steps": s["self_contact_steps"],
         "first_step": s["first_step"],
@@ -133,8 +135,11 @@ def main() -> None:
         rc = retarget_clip(crop(label_file(path), start, end), args.robot, model, rmap,
                            joint_speeds(args.robot), cfg)  # fmt: skip
         name = path.stem + (f"@{start:g}-{end:g}" if end is not None else "")
+        kin = kinematic_metrics(rc)
         print(json.dumps({"clip": name, **balance_metrics(rc),
-                          "time_stretch": round(rc.time_stretch, 3)}), flush=True)  # fmt: skip
+                          "time_stretch": round(rc.time_stretch, 3),
+                          "tracking_error_median_m": kin["tracking_error_median_m"]}),
+              flush=True)  # fmt: skip
         wanted = args.variants or VARIANTS
         runs = {k: play(v) for k, v in variants(rc).items() if k in wanted}
         if "balance" in wanted:
