@@ -39,7 +39,9 @@ class BalanceLimit(mink.Limit):
         gain: Fraction of the slack one step may use [-].
 
     Attributes:
-        stance_geoms: The foot geoms standing now (set before each step; none: no rows).
+        stance_geoms: The foot geoms standing now (none: no rows). Their polygon is taken
+            where they are on the first step after they are set and kept while they stay the
+            same (the stance pins hold them there).
         relaxed: When True the CoM may move out by up to :data:`RELAXED_SLACK_M` a step (for
             a step the pins would otherwise make infeasible).
     """
@@ -54,15 +56,28 @@ class BalanceLimit(mink.Limit):
         self.base_body = int(base_body)
         self.margin_m = float(margin_m)
         self.gain = float(gain)
-        self.stance_geoms: list[int] = []
+        self._stance: list[int] = []
+        self._hull: np.ndarray | None = None
         self._jac = np.zeros((3, model.nv))
+
+    @property
+    def stance_geoms(self) -> list[int]:
+        return self._stance
+
+    @stance_geoms.setter
+    def stance_geoms(self, geoms: list[int]) -> None:
+        if list(geoms) != self._stance:
+            self._stance = list(geoms)
+            self._hull = None
 
     def polygon(self, data: mujoco.MjData) -> np.ndarray:
         """The support polygon's corners ``(H, 2)`` [m], counter-clockwise (fewer than 3:
         no inside)."""
-        if not self.stance_geoms:
+        if not self._stance:
             return np.zeros((0, 2))
-        return convex_hull(sole_points(self.model, data, self.stance_geoms)[:, :2])
+        if self._hull is None:
+            self._hull = convex_hull(sole_points(self.model, data, self._stance)[:, :2])
+        return self._hull
 
     def slack(self, data: mujoco.MjData) -> np.ndarray:
         """``s`` of every edge ``(H,)`` [m] (see the module docstring) at ``data``'s pose."""
