@@ -189,6 +189,9 @@ def dynamic_replay(rc: RetargetedClip, control_period_s: float = 0.02, base: Bas
     out = dynamic_metrics(rc, control_period_s, base, tracked=run)
     if traces:
         out["balance"] = traces[0].summary(control_period_s)
+        steps = out["balance"]["footsteps"]  # a locomotion clip: two or more footsteps
+        out["footstep_error_median_m"] = (steps["footstep_error_median_m"]
+                                          if steps["footsteps"] >= 2 else None)  # fmt: skip
     return out, run
 
 

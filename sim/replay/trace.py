@@ -7,8 +7,9 @@ step it records, for the robot in physics and for its kinematic target at the sa
 - the balance margins [m] (:mod:`sim.replay.support`): the whole-body CoM's and the centre of
   pressure's against the polygon of the floor contacts, and the target pose's CoM against
   the polygon of its feet on the floor;
-- the contacts: which feet touch the floor, which other bodies do, and each pair of robot
-  bodies in contact with each other;
+- the contacts: which feet touch the floor (and where: the footsteps, against the target's,
+  :mod:`sim.replay.footsteps`), which other bodies do, and each pair of robot bodies in
+  contact with each other;
 - the servos: the lag ``target - measured`` of each joint [rad] and whether its actuator
   force is at its limit (saturated).
 
@@ -26,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sim.env import Env
+from sim.replay.footsteps import compare, footsteps
 from sim.replay.support import (
     convex_hull,
     floor_contacts,
@@ -72,6 +74,7 @@ class PhysicsTrace:
         self.com_margin_m = np.full(n, np.nan)
         self.cop_margin_m = np.full(n, np.nan)
         self.feet_down = np.zeros((n, len(self.feet)), bool)
+        self.foot_xy = np.full((n, len(self.feet), 2), np.nan)
         self.other_floor = np.zeros(n, int)
         self.self_contacts = np.zeros(n, int)
         self.lag_rad = np.full((n, nu), np.nan)
@@ -80,24 +83,26 @@ class PhysicsTrace:
         self.first_pair_step: dict[str, int] = {}
         self.floor_bodies: Counter[str] = Counter()
         self.steps = 0
-        self._ref_up, self.reference_com_margin_m, self.reference_feet_down = self._reference(
-            reference
-        )
+        (self._ref_up, self.reference_com_margin_m, self.reference_feet_down,
+         self.reference_foot_xy) = self._reference(reference)  # fmt: skip
         self._limit = np.where(model.actuator_forcelimited.astype(bool),
                                model.actuator_forcerange[:, 1], np.inf)  # fmt: skip
 
-    def _reference(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The target's base up axes ``(T, 3)``, CoM margins ``(T,)`` and feet on the floor
-        ``(T, feet)``."""
+    def _reference(self, qpos: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """The target's base up axes ``(T, 3)``, CoM margins ``(T,)``, feet on the floor
+        ``(T, feet)`` and the feet's places on it ``(T, feet, 2)``."""
         model = self.env.model
         data = mujoco.MjData(model)
         up = np.empty((len(qpos), 3))
+        xy = np.empty((len(qpos), len(self.feet), 2))
         for i, qp in enumerate(qpos):
             data.qpos[:] = qp
             mujoco.mj_kinematics(model, data)
             up[i] = data.xmat[self.base].reshape(3, 3)[:, 2]
+            xy[i] = data.geom_xpos[self.feet][:, :2]
         marg, down = static_margins(model, qpos, self.base, self.feet)
-        return up, marg, down
+        return up, marg, down, xy
 
     def __call__(self, i: int, target: np.ndarray) -> None:
         """Record control step ``i`` just taken towards joint ``target`` ``(nu,)``."""
@@ -114,12 +119,22 @@ class PhysicsTrace:
         self.cop_margin_m[i] = margin(cop, hull) if cop is not None else np.nan
         on = set(fc.geoms.tolist())
         self.feet_down[i] = [g in on for g in self.feet]
+        self.foot_xy[i] = data.geom_xpos[self.feet][:, :2]
         others = {self._body(g) for g in on - set(self.feet)}
         self.other_floor[i] = len(others)
         self.floor_bodies.update(others)
         self._self_contacts(i)
         self.lag_rad[i] = target - data.qpos[env.qpos_adr]
         self.saturated[i] = np.abs(data.actuator_force) >= SATURATED * self._limit
+
+    def footsteps(self) -> dict[str, Any]:
+        """The robot's footsteps in physics against its kinematic target's
+        (:func:`sim.replay.footsteps.compare`; the steps recorded so far)."""
+        n = self.steps
+        t = self.t_s[:n]
+        ref = footsteps(self.reference_feet_down[:n], self.reference_foot_xy[:n], t)
+        got = footsteps(self.feet_down[:n], self.foot_xy[:n], t)
+        return compare(ref, got)
 
     def _body(self, geom: int) -> str:
         model = self.env.model
@@ -166,6 +181,7 @@ class PhysicsTrace:
             "self_contact_pairs": {p: {"steps": c, "first_step": self.first_pair_step[p]}
                                    for p, c in self.self_pairs.most_common()},
             "other_floor_bodies": dict(self.floor_bodies.most_common()),
+            "footsteps": self.footsteps(),
             "com_margin_min_m": _nanmin(self.com_margin_m[:n]),
             "reference_com_margin_min_m": _nanmin(self.reference_com_margin_m[:n]),
             "foot_lifted_steps": {f: int(lifted[:, k].sum())
