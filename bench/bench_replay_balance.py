@@ -5,7 +5,9 @@ Needs ../shared/mocap. Per clip (``--robot biped``: the Bandai waves ``bye`` and
 of every style; ``--robot quadruped``: dog walk, trot and standing stretches) it retargets
 once and plays in physics (``sim.replay.playback.track``, 50 Hz control) these variants:
 
-- ``clip``: as ``robopfnn replay --mode dynamic --base free`` plays it;
+- ``clip``: as ``robopfnn replay --mode dynamic --base free`` plays it (slowed before each
+  fall until it stands, :mod:`sim.replay.slowing`, unless ``--no-slow-to-stand``; the other
+  variants start from that clip too);
 - ``hold_first``: the first pose held for the clip's duration (can the robot stand in it?);
 - ``servos_x3``: servo gains and torque limits three times the shipped ones (servo lag);
 - ``no_self_collision``: robot geoms do not collide with each other (self-contact);
@@ -41,6 +43,7 @@ from sim.replay.metrics import balance_metrics, kinematic_metrics
 from sim.replay.pipeline import RetargetedClip, retarget_clip
 from sim.replay.playback import dynamic_metrics, track
 from sim.replay.retarget import RetargetConfig
+from sim.replay.slowing import slowed_until_standing
 from sim.replay.trace import PhysicsTrace
 from sim.robot import robot_info
 
@@ -118,6 +121,9 @@ def main() -> None:
                         help=f"only these variants (of {', '.join(VARIANTS)})")
     parser.add_argument("--no-ik-balance", action="store_true",
                         help="retarget without the IK's balance limit (RetargetConfig.balance)")
+    parser.add_argument("--no-slow-to-stand", action="store_true",
+                        help="play as retargeted: without replay's slowing before each fall "
+                             "(sim.replay.slowing)")
     parser.add_argument("--ik-balance-margin", type=float, default=None, metavar="M",
                         help="the balance limit's margin [m] (RetargetConfig.balance_margin_m)")
     args = parser.parse_args()
@@ -135,8 +141,12 @@ def main() -> None:
         rc = retarget_clip(crop(label_file(path), start, end), args.robot, model, rmap,
                            joint_speeds(args.robot), cfg)  # fmt: skip
         name = path.stem + (f"@{start:g}-{end:g}" if end is not None else "")
+        slowing = {}
+        if not args.no_slow_to_stand:  # as replay plays a legged robot on its own feet
+            rc, slow = slowed_until_standing(rc)
+            slowing = {"slowing": {"stood": slow.stood, "tries": slow.tries}}
         kin = kinematic_metrics(rc)
-        print(json.dumps({"clip": name, **balance_metrics(rc),
+        print(json.dumps({"clip": name, **balance_metrics(rc), **slowing,
                           "time_stretch": round(rc.time_stretch, 3),
                           "tracking_error_median_m": kin["tracking_error_median_m"]}),
               flush=True)  # fmt: skip

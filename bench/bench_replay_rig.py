@@ -37,7 +37,7 @@ UPRIGHT_Z = math.cos(math.radians(60))
 
 def up_z(quat: list[float]) -> float:
     """World z of the up axis of the body with orientation ``quat`` (w, x, y, z)."""
-    w, x, y, _ = quat
+    _, x, y, _ = quat
     return 1.0 - 2.0 * (x * x + y * y)
 
 

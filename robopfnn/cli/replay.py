@@ -105,6 +105,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="streaming log (with --port/--dry-run)",
     )
     p.add_argument(
+        "--slow-to-stand",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="a legged robot on its own feet (dynamic mode --base free, or streaming): "
+        "slow the clip before each fall in physics until it stands through it",
+    )
+    p.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -145,12 +152,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         speed=opts.speed,
         progress=args.progress and sys.stderr.isatty(),
     )
+    rc, slowing = _slowed_to_stand(rc, opts, args)
     summary: dict[str, Any] = {
         "clip": str(args.clip),
         "robot": opts.robot,
         "map": str(map_path),
         "mode": opts.mode,
         **kinematic_metrics(rc),
+        **slowing,
     }
     physics = None
     if opts.mode == "dynamic":
@@ -178,6 +187,28 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     brief = {k: v for k, v in summary.items() if not isinstance(v, dict)}
     print(json.dumps(brief))
     return code
+
+
+def _slowed_to_stand(rc: Any, opts: ReplayOptions, args: argparse.Namespace
+                     ) -> tuple[Any, dict[str, Any]]:  # fmt: skip
+    """``rc`` slowed until a legged robot on its own feet stands through it in physics
+    (:mod:`sim.replay.slowing`) where it will be played so (dynamic mode on a free base, or
+    streamed) and ``--slow-to-stand`` holds, and ``{"slowing": what was done}`` (else ``{}``)."""
+    from sim.robot import robot_info
+
+    streamed = args.port is not None or args.dry_run
+    free = (opts.mode == "dynamic" and opts.base == "free") or streamed
+    if not (args.slow_to_stand and free and robot_info(opts.robot).floating):
+        return rc, {}
+    from dataclasses import asdict
+
+    from sim.replay.slowing import slowed_until_standing
+
+    rc, slow = slowed_until_standing(rc)
+    if not slow.stood:
+        log.warning("the %s falls in physics even slowed %d times (at %s s): played as it is",
+                    opts.robot, slow.tries, ", ".join(f"{t:.2f}" for t in slow.falls_s))
+    return rc, {"slowing": asdict(slow)}
 
 
 def _skeleton_map(skeleton: str, robot: str) -> str:

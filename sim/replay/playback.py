@@ -213,6 +213,21 @@ def _tilts(model: mujoco.MjModel, ref: np.ndarray, got: np.ndarray, base_id: int
     }
 
 
+def time_to_fall(rc: RetargetedClip, control_period_s: float = 0.02) -> float | None:
+    """When the legged robot, standing on its own feet, falls playing ``rc`` in physics [s
+    from the clip's start] (its base tilted more than 60 deg from its target's); None: it
+    stands through the clip."""
+    run = track(rc, control_period_s, "free")
+    model = run.model
+    base_id = model.body(robot_info(rc.robot).base_body).id
+    tilts = _tilts(model, run.reference[: len(run.measured)], run.measured, base_id,
+                   control_period_s, run.unstable)  # fmt: skip
+    fall = tilts["time_to_fall_s"]
+    if fall is None and run.unstable is not None:  # the simulation gave up: count it a fall
+        fall = float(len(run.measured) * control_period_s)
+    return None if fall is None else float(fall)
+
+
 def _frame_errors(model: mujoco.MjModel, ref: np.ndarray, got: np.ndarray, rc: RetargetedClip,
                   base_body: int | None = None) -> np.ndarray:  # fmt: skip
     """Distances ``(T, K)`` [m] of the map's frames in configurations ``got`` from the same
