@@ -104,13 +104,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=Path("replay_log.csv"),
         help="streaming log (with --port/--dry-run)",
     )
-    p.add_argument(
-        "--slow-to-stand",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="a legged robot on its own feet (dynamic mode --base free, or streaming): "
-        "slow the clip before each fall in physics until it stands through it",
-    )
+    p.add_argument("--slow-to-stand", action=argparse.BooleanOptionalAction, default=True,
+                   help="a legged robot on its own feet (dynamic mode --base free, or "
+                        "streaming): slow the clip before each fall in physics until it "
+                        "stands through it")  # fmt: skip
     p.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
@@ -143,15 +140,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     map_path = args.map or shipped_map_path(opts.robot, _skeleton_map(clip.skeleton, opts.robot))
     rmap = load_map(map_path)
     model = replay_model(opts.robot, rmap)
-    rc = retarget_clip(
-        clip,
-        opts.robot,
-        model,
-        rmap,
-        joint_speeds(opts.robot),
-        speed=opts.speed,
-        progress=args.progress and sys.stderr.isatty(),
-    )
+    rc = retarget_clip(clip, opts.robot, model, rmap, joint_speeds(opts.robot), speed=opts.speed,
+                       progress=args.progress and sys.stderr.isatty())  # fmt: skip
     rc, slowing = _slowed_to_stand(rc, opts, args)
     summary: dict[str, Any] = {
         "clip": str(args.clip),
