@@ -9,7 +9,7 @@ deploy's servos let go: a robot that fell stays down). The robot stands at home 
 starts, its servos limp until deploy switches them on (it may sag first); replay leads in
 from home to the clip's first pose at the servos' speeds.
 
-    python bench/bench_replay_rig.py [--robot biped|quadruped] [--json F]
+    python bench/bench_replay_rig.py [--robot biped|quadruped] [--rate HZ] [--json F]
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def up_z(quat: list[float]) -> float:
 
 
 def replay_on_rig(robot: str, clip: Path, start: float | None, end: float | None,
-                  out: Path) -> dict[str, Any]:  # fmt: skip
+                  out: Path, replay_args: tuple[str, ...] = ()) -> dict[str, Any]:  # fmt: skip
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     truth = out / f"{clip.stem}_truth.json"
     rig = subprocess.Popen([*CLI, "mock-rig", "--robot", robot, "--physics", "--state-out",
@@ -57,7 +57,7 @@ def replay_on_rig(robot: str, clip: Path, start: float | None, end: float | None
         summary = out / f"{clip.stem}.json"
         t0 = time.monotonic()
         proc = subprocess.run([*CLI, "replay", str(clip), "--robot", robot, "--port", pty,
-                               *crop, "--json", str(summary), "--log",
+                               *crop, *replay_args, "--json", str(summary), "--log",
                                str(out / f"{clip.stem}.csv")],
                               capture_output=True, text=True, timeout=900, env=env)  # fmt: skip
         wall = time.monotonic() - t0
@@ -80,16 +80,19 @@ def replay_on_rig(robot: str, clip: Path, start: float | None, end: float | None
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", choices=("biped", "quadruped"), default="biped")
+    ap.add_argument("--rate", type=float, default=None,
+                    help="replay's streaming rate [Hz] (replay --rate; default: replay's)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
+    extra = () if args.rate is None else ("--rate", f"{args.rate:g}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for rel, start, end in BIPED if args.robot == "biped" else QUADRUPED:
-            r = replay_on_rig(args.robot, MOCAP / rel, start, end, Path(tmp))
+            r = replay_on_rig(args.robot, MOCAP / rel, start, end, Path(tmp), extra)
             rows.append(r)
             print(json.dumps(r), flush=True)
-    out = {"robot": args.robot, "clips": rows, "upright": sum(r["upright"] for r in rows),
-           "machine": machine()}  # fmt: skip
+    out = {"robot": args.robot, "rate_hz": args.rate, "clips": rows,
+           "upright": sum(r["upright"] for r in rows), "machine": machine()}  # fmt: skip
     print(json.dumps({k: v for k, v in out.items() if k != "clips"}))
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))

@@ -48,13 +48,24 @@ class ReplayOptions:
     start: float = param(0.0, "clip start [s]", ge=0, le=1e5)
     end: float | None = param(None, "clip end [s] (default: its end)", gt=0, le=1e5)
     speed: float = param(1.0, "play the clip this many times faster", gt=0, le=10)
-    rate: float = param(100.0, "streaming rate [Hz] with --port/--dry-run", gt=0, le=1000)
+    rate: float | None = param(None, "streaming rate [Hz] with --port/--dry-run (default: 50 "
+                               "for a legged robot, the rate its balance is checked at in "
+                               "physics; 100 for the arm)", gt=0, le=1000)  # fmt: skip
     max_step: float = param(0.05, "max change per streaming tick [rad]", gt=0, le=1)
 
     def __post_init__(self) -> None:
         check_fields(self, "replay")
         if self.end is not None and self.end <= self.start:
             raise ConfigError(f"replay --end {self.end:g} must be after --start {self.start:g}")
+
+
+LEGGED_RATE_HZ = 50.0
+"""replay's streaming rate for a legged robot [Hz]: the control rate its clips are checked at
+in physics (dynamic mode, :mod:`sim.replay.slowing`). On the physics rig the biped stood
+through 5 of 5 Bandai takes streamed at 50 Hz and 3 of 5 at 100 Hz (docs/benchmarks.md)."""
+
+ARM_RATE_HZ = 100.0
+"""replay's streaming rate for the arm [Hz]."""
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -241,13 +252,15 @@ def stream_to_rig(rc: Any, opts: ReplayOptions, args: argparse.Namespace) -> dic
     from robopfnn.cli import build_parser
     from sim.replay.playback import sampled_qpos
     from sim.replay.timing import lead_in
+    from sim.robot import robot_info
 
+    rate = opts.rate or (LEGGED_RATE_HZ if robot_info(opts.robot).floating else ARM_RATE_HZ)
     speeds = joint_speeds(opts.robot)
     v = np.array([speeds.get(n, np.inf) for n in rc.joint_names])
     home = rc.model.key_qpos[0][rc.model.jnt_qposadr[rc.model.actuator_trnid[:, 0]]]
-    _, qpos = sampled_qpos(rc, opts.rate)
+    _, qpos = sampled_qpos(rc, rate)
     q = qpos[:, rc.model.jnt_qposadr[rc.model.actuator_trnid[:, 0]]]
-    q = np.concatenate([lead_in(home, q[0], v, opts.rate), q])
+    q = np.concatenate([lead_in(home, q[0], v, rate), q])
     traj = args.log.with_suffix(".trajectory.npz")
     np.savez(traj, q=q, joint_names=np.array(rc.joint_names))
     argv = [
@@ -259,11 +272,11 @@ def stream_to_rig(rc: Any, opts: ReplayOptions, args: argparse.Namespace) -> dic
         "--log",
         str(args.log),
         "--rate",
-        f"{opts.rate:g}",
+        f"{rate:g}",
         "--max-step",
         f"{opts.max_step:g}",
         "--max-seconds",
-        f"{len(q) / opts.rate + 1.0:g}",
+        f"{len(q) / rate + 1.0:g}",
     ]
     argv += ["--dry-run"] if args.dry_run else ["--port", args.port]
     if args.servo_map is not None:
@@ -274,6 +287,7 @@ def stream_to_rig(rc: Any, opts: ReplayOptions, args: argparse.Namespace) -> dic
     result = json.loads(args.log.with_suffix(".json").read_text(encoding="utf-8"))
     return {
         "trajectory": str(traj),
+        "rate_hz": rate,
         "ticks_commanded": len(q),
         "ticks": result["ticks"],
         "reason": result["reason"],
