@@ -149,7 +149,9 @@ class PFNNTargetSource:
         if not self._started:
             self.stage.begin(self.settings)
         obs = self.stage.observe(self.data, full=self._full)
-        stop_m = self.tolerance_m - stop_margin(self.base_state)
+        # inside the tolerance by the estimator's margin, at most half of it (a tolerance
+        # given smaller than the task's must still be reachable)
+        stop_m = self.tolerance_m - min(stop_margin(self.base_state), 0.5 * self.tolerance_m)
         if self.goal_stop and self.stage.judge(self.data, obs).error_m < stop_m:
             return None
         if not self._started:

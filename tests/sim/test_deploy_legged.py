@@ -280,19 +280,22 @@ class _HeldAt:
         return self.state
 
 
-@pytest.mark.parametrize(("margin_m", "stops"), [(0.0, True), (0.02, True), (0.05, False)])
+@pytest.mark.parametrize(("away_m", "margin_m", "stops"),
+                         [(0.12, 0.0, True), (0.12, 0.02, True), (0.12, 0.05, False),
+                          (0.05, 1.0, True)])  # fmt: skip
 def test_a_deploy_stops_inside_the_tolerance_by_its_estimators_margin(
-    margin_m: float, stops: bool
+    away_m: float, margin_m: float, stops: bool
 ) -> None:
     """The trunk estimated 12 cm from the goal: inside the 15 cm tolerance, so a deploy on an
-    estimate with no margin (or 2 cm) has arrived; one whose estimator states 5 cm walks on."""
+    estimate with no margin (or 2 cm) has arrived; one whose estimator states 5 cm walks on.
+    A margin larger than the tolerance is held to half of it: 5 cm away has arrived."""
     scene = TASK.scene(SEED)
     stage = TASK.stage(scene)
     model = stage.model
     goal = np.asarray(scene.goal[:2], float)
     start = np.array(model.qpos0[0:3])
     away = (start[:2] - goal) / np.linalg.norm(start[:2] - goal)
-    base = _HeldAt(np.r_[goal + 0.12 * away, start[2]], model.qpos0[3:7], margin_m)
+    base = _HeldAt(np.r_[goal + away_m * away, start[2]], model.qpos0[3:7], margin_m)
     source = PFNNTargetSource(stage, stage.pfnn(), base_state=base)
     q = np.asarray(scene.q_start, float)
     assert (source(q, np.zeros_like(q)) is None) == stops
