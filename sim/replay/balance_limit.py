@@ -81,28 +81,29 @@ class BalanceLimit(mink.Limit):
 
     def slack(self, data: mujoco.MjData) -> np.ndarray:
         """``s`` of every edge ``(H,)`` [m] (see the module docstring) at ``data``'s pose."""
+        return self._rows(data)[1]
+
+    def _rows(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The polygon's outward edge normals ``(H, 2)`` and each edge's slack ``(H,)`` [m]
+        (none where it has no inside)."""
         hull = self.polygon(data)
         if len(hull) < 3:
-            return np.zeros(0)
+            return np.zeros((0, 2)), np.zeros(0)
         normal, corner = _edges(hull)
         c = data.subtree_com[self.base_body][:2]
-        return -np.einsum("ij,ij->i", normal, c - corner) - self.margin_m
+        return normal, -np.einsum("ij,ij->i", normal, c - corner) - self.margin_m
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float
                                 ) -> mink.limits.Constraint:  # fmt: skip
         data = configuration.data
-        hull = self.polygon(data)
-        if len(hull) < 3:
+        normal, s = self._rows(data)
+        if not len(s):
             return mink.limits.Constraint()
-        normal, corner = _edges(hull)
-        c = data.subtree_com[self.base_body][:2]
-        s = -np.einsum("ij,ij->i", normal, c - corner) - self.margin_m
         mujoco.mj_jacSubtreeCom(self.model, data, self._jac, self.base_body)
         bound = self.gain * s
         if self.relaxed:
             bound = np.maximum(bound, RELAXED_SLACK_M)
         return mink.limits.Constraint(G=normal @ self._jac[:2], h=bound)
-
 
 def _edges(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Outward unit normals ``(H, 2)`` of a counter-clockwise polygon's edges and their

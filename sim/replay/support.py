@@ -161,20 +161,30 @@ def _bottom_points(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> list[n
     return [pos + down]
 
 
-def static_margins(model: mujoco.MjModel, qpos: np.ndarray, base_body: int, feet: list[int]
-                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """For each configuration of ``qpos`` ``(F, nq)``: the margin [m] of the whole-body
-    CoM against the polygon of the ``feet`` geoms' points on the floor (NaN where none
-    touches), ``(F,)``, and which feet touch, ``(F, len(feet))`` bool."""
+def support_frames(model: mujoco.MjModel, qpos: np.ndarray, base_body: int, feet: list[int]
+                   ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:  # fmt: skip
+    """For each configuration of ``qpos`` ``(F, nq)``: the whole-body CoM ``(F, 3)`` [m], the
+    polygon of the ``feet`` geoms' points on the floor (:func:`convex_hull`; empty where none
+    touches) and which feet touch, ``(F, len(feet))`` bool."""
     data = mujoco.MjData(model)
-    out = np.empty(len(qpos))
+    com = np.empty((len(qpos), 3))
+    hulls: list[np.ndarray] = []
     down = np.zeros((len(qpos), len(feet)), bool)
     for i, qp in enumerate(qpos):
         data.qpos[:] = qp
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
+        com[i] = whole_body_com(data, base_body)
         pts = [foot_floor_points(model, data, [g]) for g in feet]
         down[i] = [len(p) > 0 for p in pts]
-        hull = convex_hull(np.concatenate(pts)[:, :2])
-        out[i] = margin(whole_body_com(data, base_body)[:2], hull)
-    return out, down
+        hulls.append(convex_hull(np.concatenate(pts)[:, :2]))
+    return com, hulls, down
+
+
+def static_margins(model: mujoco.MjModel, qpos: np.ndarray, base_body: int, feet: list[int]
+                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """For each configuration of ``qpos`` ``(F, nq)``: the margin [m] of the whole-body
+    CoM against the polygon of the ``feet`` geoms' points on the floor (NaN where none
+    touches), ``(F,)``, and which feet touch, ``(F, len(feet))`` bool."""
+    com, hulls, down = support_frames(model, qpos, base_body, feet)
+    return np.array([margin(c[:2], h) for c, h in zip(com, hulls, strict=True)]), down

@@ -18,7 +18,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from sim.replay.support import convex_hull, foot_floor_points, margin, whole_body_com
+from sim.replay.support import margin, support_frames
 
 GRAVITY = 9.81
 """[m/s^2]"""
@@ -32,18 +32,8 @@ def support_and_com(model: mujoco.MjModel, qpos: np.ndarray, base_body: int, fee
                     ) -> tuple[np.ndarray, list[np.ndarray]]:  # fmt: skip
     """Per configuration of ``qpos`` ``(F, nq)``: the whole-body CoM ``(F, 3)`` [m] and the
     support polygon of the feet on the floor (empty while not every foot is down)."""
-    data = mujoco.MjData(model)
-    com = np.empty((len(qpos), 3))
-    hulls: list[np.ndarray] = []
-    for i, qp in enumerate(qpos):
-        data.qpos[:] = qp
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        com[i] = whole_body_com(data, base_body)
-        pts = [foot_floor_points(model, data, [g]) for g in feet]
-        hulls.append(convex_hull(np.concatenate(pts)[:, :2]) if all(len(p) for p in pts)
-                     else np.zeros((0, 2)))  # fmt: skip
-    return com, hulls
+    com, hulls, down = support_frames(model, qpos, base_body, feet)
+    return com, [h if d.all() else np.zeros((0, 2)) for h, d in zip(hulls, down, strict=True)]
 
 
 def zmp_offsets(com: np.ndarray, t_s: np.ndarray) -> np.ndarray:
