@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,8 @@ from robopfnn.errors import ConfigError
 
 RANDOM_SECONDS = 20.0
 """Length of a headless run on a random timeline [s]."""
+VIEWER_SECONDS = 3600.0
+"""Longest run in the viewer [s] (closing the window ends it sooner)."""
 
 
 def add_character_flag(p: argparse.ArgumentParser) -> None:
@@ -33,7 +36,7 @@ def add_character_flag(p: argparse.ArgumentParser) -> None:
 def play_character(args: argparse.Namespace) -> int:
     """Run the character of ``--model``; 0 when it did not diverge."""
     from robopfnn.motion.character import Character
-    from robopfnn.motion.character_run import judge_run, run_character
+    from robopfnn.motion.character_run import judge_run
     from robopfnn.motion.character_spec import character_spec
     from robopfnn.pfnn.modelfile import load_model
 
@@ -41,17 +44,10 @@ def play_character(args: argparse.Namespace) -> int:
     model = load_model(path)
     spec = character_spec(model, args.character)
     source, named = _source(args, spec.ranges)
-    seconds = args.seconds or getattr(source, "duration_s", RANDOM_SECONDS)
+    default_s = RANDOM_SECONDS if args.headless else VIEWER_SECONDS
+    seconds = args.seconds or getattr(source, "duration_s", default_s)
     character = Character(model, spec=spec)
-    scene = rec = None
-    hook = None
-    if args.video:
-        from sim.character.skeleton import SkeletonScene, frame_hook, skeleton_recorder
-
-        scene = SkeletonScene(spec)
-        rec = skeleton_recorder(scene, seconds, args.video)
-        hook = frame_hook(scene, rec)
-    run = run_character(character, source, seconds, on_frame=hook)
+    run, late = _run(args, character, source, seconds)
     summary: dict[str, Any] = {
         **judge_run(run, spec),
         "character": args.character,
@@ -59,14 +55,48 @@ def play_character(args: argparse.Namespace) -> int:
         "commands": named,
         "mode": character.cfg.mode,
     }
-    if rec is not None:
-        summary["video"] = str(rec.save(args.video))
-        rec.close()
+    if args.video:
+        summary["video"] = str(args.video)
+    if late is not None:
+        summary["late_frames"] = late
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({**summary, "trace": _trace(run)}, indent=1))
     _print(summary)
     return 1 if summary["diverged"] else 0
+
+
+def _run(args: argparse.Namespace, character: Any, source: Any, seconds: float
+         ) -> tuple[Any, int | None]:  # fmt: skip
+    """The run headless (with a video when asked) or in the viewer, and the viewer's late
+    frames (None headless)."""
+    from robopfnn.command.sources import KeyboardSource
+    from robopfnn.motion.character_run import run_character
+    from sim.character.skeleton import SkeletonScene, frame_hook, skeleton_recorder
+
+    if args.headless and not args.video:
+        return run_character(character, source, seconds), None
+    scene = SkeletonScene(character.spec)
+    if args.headless:
+        rec = skeleton_recorder(scene, seconds, args.video)
+        try:
+            run = run_character(character, source, seconds, on_frame=frame_hook(scene, rec))
+            rec.save(args.video)
+        finally:
+            rec.close()
+        return run, None
+    from sim.character.live import CharacterViewer
+
+    if "DISPLAY" not in os.environ and "WAYLAND_DISPLAY" not in os.environ:
+        raise ConfigError("no display for the viewer: use --headless (or run under Xvfb)")
+    keys = source if isinstance(source, KeyboardSource) else KeyboardSource(character.spec.ranges)
+    viewer = CharacterViewer(scene, keys)
+    try:
+        run = run_character(character, source, seconds, on_frame=viewer.frame,
+                            keep_going=viewer.running)  # fmt: skip
+    finally:
+        viewer.close()
+    return run, viewer.late_steps
 
 
 def _refuse(args: argparse.Namespace) -> Path:
@@ -78,8 +108,6 @@ def _refuse(args: argparse.Namespace) -> Path:
                         ("--scene", args.scene), ("--plot", args.plot)):  # fmt: skip
         if given:
             raise ConfigError(f"{flag} is for the robots; a character takes --commands")
-    if not args.headless:
-        raise ConfigError("the character viewer is not built yet: add --headless")
     path = chosen_model(args.model)
     if path is None:
         raise ConfigError(
@@ -90,18 +118,22 @@ def _refuse(args: argparse.Namespace) -> Path:
 
 
 def _source(args: argparse.Namespace, ranges: Any) -> tuple[Any, str]:
-    """A timeline file's source, or a seeded random timeline within the mocap's ranges."""
+    """A timeline file's source; headless a seeded random timeline within the mocap's ranges,
+    in the viewer a gamepad when one is connected, else the keyboard."""
     import numpy as np
 
-    from robopfnn.cli._commands import timeline_or_live
-    from robopfnn.command.sources import random_timeline
+    from robopfnn.cli._commands import gamepad, timeline_or_live
+    from robopfnn.command.sources import KeyboardSource, random_timeline
 
-    if args.commands in LIVE_SOURCES:
-        raise ConfigError(f"--commands {args.commands} is live: it needs the viewer")
-    if args.commands is not None:
-        found = timeline_or_live(args.commands, ranges)
-        assert found is not None
+    given = args.commands
+    if given in LIVE_SOURCES and args.headless:
+        raise ConfigError(f"--commands {given} is live: it needs the viewer (drop --headless)")
+    found = timeline_or_live(given, ranges) if given is not None else None
+    if found is not None:
         return found
+    if not args.headless:
+        pad = gamepad(ranges, required=given == "gamepad") if given != "keyboard" else None
+        return (pad, "gamepad") if pad is not None else (KeyboardSource(ranges), "keyboard")
     seed = args.seed or 0
     rng = np.random.default_rng(seed)
     return random_timeline(

@@ -8,7 +8,9 @@ the simulator (it needs the world pose).
 
 The keys (GLFW key codes, as ``mujoco.viewer``'s ``key_callback`` passes them): up / W and down /
 S step the forward speed, left / A and right / D the turn rate, Q and E the sideways speed where
-the gait has one, the number keys pick a style, space stops, R asks for a reset. Each press steps
+the gait has one, the number keys pick a style (1 the first) and the comma and full stop step to
+the previous and next one (for more styles than nine), 0 goes back to the default, space
+stops, R asks for a reset. Each press steps
 a quarter of the range, as a stick has a position: MuJoCo's viewer reports presses, not holds.
 """
 
@@ -174,6 +176,7 @@ def random_timeline(
 # --- live sources ---------------------------------------------------------------------
 
 KEY_SPACE = 32
+KEY_COMMA, KEY_PERIOD = 44, 46
 KEY_RIGHT, KEY_LEFT, KEY_DOWN, KEY_UP = 262, 263, 264, 265
 """GLFW key codes (letters and digits are their upper-case ASCII codes)."""
 STEPS_PER_RANGE = 4
@@ -219,6 +222,10 @@ class KeyboardSource(CommandSource):
             self._reset, self.message = True, "reset"
         elif ord("1") <= k <= ord("9"):
             self._style(k - ord("1"))
+        elif k in (KEY_COMMA, KEY_PERIOD) and self.styles:
+            self._style(self._next_style(1 if k == KEY_PERIOD else -1))
+        elif k == ord("0"):
+            self.cmd, self.message = replace(self.cmd, style=None), "default style"
 
     def _step(self, k: int, dvx: float, dvy: float, dw: float) -> None:
         if k in (ord("Q"), ord("E")) and not self.ranges.max_vy:
@@ -231,6 +238,14 @@ class KeyboardSource(CommandSource):
         c = self.cmd
         now = f"vx {c.vx:+.2f} m/s, vy {c.vy:+.2f} m/s, turn {c.yaw_rate:+.2f} rad/s"
         self.message = f"at the limit: {bad[0]}" if bad else now
+
+    def _next_style(self, step: int) -> int:
+        """The style ``step`` places on from the current one, round the list (from none: the
+        first forward, the last backward)."""
+        n = len(self.styles)
+        if self.cmd.style not in self.styles:
+            return 0 if step > 0 else n - 1
+        return (self.styles.index(str(self.cmd.style)) + step) % n
 
     def _style(self, i: int) -> None:
         if i >= len(self.styles):

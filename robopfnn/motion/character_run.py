@@ -68,18 +68,27 @@ FrameHook = Callable[[Character], None]
 
 
 def run_character(
-    character: Character, source: CommandSource, seconds: float, on_frame: FrameHook | None = None
+    character: Character,
+    source: CommandSource,
+    seconds: float,
+    on_frame: FrameHook | None = None,
+    keep_going: Callable[[], bool] | None = None,
 ) -> CharacterRun:
     """Steer ``character`` by ``source`` for ``seconds`` [s] or until the source ends;
-    ``on_frame`` sees the character after every frame (a video recorder)."""
+    ``on_frame`` sees the character after every frame (a video recorder, a viewer), and
+    ``keep_going`` (asked after it) may end the run early (a window closed). A reset the
+    source asks for (the keyboard's R) puts the character back where it started."""
     dt = 1.0 / character.spec.fps
     t_s, cmds, roots, joints, local, contacts, phase = [], [], [], [], [], [], []
     changes: list[float] = []
     last = None
+    x0, y0, yaw0 = float(character.root_xy[0]), float(character.root_xy[1]), character.yaw
     for i in range(max(1, round(seconds / dt))):
         t = i * dt
-        if source.finished(t):
+        if source.finished(t) or (keep_going is not None and i and not keep_going()):
             break
+        if source.take_reset():
+            character.reset((x0, y0), yaw0)
         cmd = source.poll(t) or last or STOP  # a silent source: the last command holds
         if last is not None and cmd != last:
             changes.append(t)

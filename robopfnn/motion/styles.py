@@ -1,8 +1,8 @@
 """Style and gait labels: Bandai-Namco names and sidecars, a speed heuristic, one-hot.
 
-Bandai-Namco-Research-Motiondataset-1 names clips ``dataset-1_{content}_{style}_{id}.bvh``
-and ships a sidecar ``{"content": i, "style": j}`` per clip, indexing the lines of
-``cfg/content_label.txt`` and ``cfg/style_label.txt`` (each line ``dataset-1_<name>``).
+Bandai-Namco-Research-Motiondataset-1 and -2 name clips ``dataset-N_{content}_{style}_{id}.bvh``
+and ship a sidecar ``{"content": i, "style": j}`` per clip, indexing the lines of
+``cfg/content_label.txt`` and ``cfg/style_label.txt`` (each line ``dataset-N_<name>``).
 :func:`bandai_labels` reads both and refuses a clip whose name and sidecar disagree.
 
 Unlabelled data (the dog) gets a **gait** from the smoothed horizontal root speed
@@ -27,7 +27,10 @@ from robopfnn.motion.trajectory import gaussian_smooth
 
 BIPED_GAITS = ("idle", "walk", "run")
 QUADRUPED_GAITS = ("idle", "walk", "trot", "run")
-_BANDAI = re.compile(r"^dataset-1_(?P<content>[a-z-]+)_(?P<style>[a-z-]+)_(?P<id>\d+)$")
+_BANDAI = re.compile(
+    r"^dataset-(?P<set>\d+)_(?P<content>[a-z-]+)_(?P<style>[a-z-]+)_(?P<id>\d+)$"
+)
+_BANDAI_PREFIX = re.compile(r"^dataset-\d+_")
 
 
 @dataclass(frozen=True)
@@ -54,12 +57,12 @@ class GaitConfig:
 
 
 def read_label_file(path: Path) -> tuple[str, ...]:
-    """Names in a Bandai ``cfg/*_label.txt``, without the ``dataset-1_`` prefix."""
+    """Names in a Bandai ``cfg/*_label.txt``, without the ``dataset-N_`` prefix."""
     try:
         lines = path.read_text().splitlines()
     except OSError as exc:
         raise FileFormatError(f"{path}: cannot read label names ({exc})") from exc
-    names = tuple(ln.strip().removeprefix("dataset-1_") for ln in lines if ln.strip())
+    names = tuple(_BANDAI_PREFIX.sub("", ln.strip()) for ln in lines if ln.strip())
     if not names:
         raise FileFormatError(f"{path}: no label names")
     return names

@@ -1,8 +1,8 @@
 """A character's skeleton as MJCF, posed kinematically each frame (no physics).
 
 :func:`skeleton_mjcf` writes one mocap body per body joint (a sphere) and per bone (a capsule
-from the joint to its parent), the contact joints with a larger sphere, on a checked floor;
-nothing collides. :class:`SkeletonScene` compiles it and, each frame, puts the spheres at the
+from the joint to its parent), the contact joints with a larger sphere, on the robots' checked
+floor; nothing collides. :class:`SkeletonScene` compiles it and, each frame, puts the spheres at the
 character's joints, each capsule between its two joints at their actual distance (a bone the
 network stretched looks stretched), colours a foot red while its contact is predicted, and
 keeps the predicted future trajectory for the video's overlay.
@@ -31,6 +31,8 @@ FOOT_UP_RGBA = np.array([0.3, 0.5, 0.9, 1.0], np.float32)
 FOOT_DOWN_RGBA = np.array([0.95, 0.2, 0.15, 1.0], np.float32)
 LOOK_HEIGHT_M = 0.8
 """Height above the floor the video's camera looks at [m]."""
+CAMERA = {"distance": 3.2, "azimuth": 150.0, "elevation": -20.0}
+"""The camera's distance [m] and angles [deg] from the point it looks at: videos and viewer."""
 ROOT_BODY = "root"
 """The mocap body on the floor under the character's root (what a camera follows)."""
 
@@ -61,9 +63,11 @@ def skeleton_mjcf(spec: CharacterSpec, name: str = "character") -> str:
     <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6"/>
   </visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" width="512" height="512"
-             rgb1="0.82 0.84 0.86" rgb2="0.68 0.7 0.73"/>
-    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512"
+             height="3072"/>
+    <texture type="2d" name="grid" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4"
+             rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="grid" texture="grid" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
   </asset>
   <default>
     <geom contype="0" conaffinity="0" group="2"/>
@@ -150,9 +154,9 @@ def skeleton_recorder(
     return VideoRecorder(
         fps=fps / every,
         every=every,
-        distance=3.2,
-        azimuth=150.0,
-        elevation=-20.0,
+        distance=CAMERA["distance"],
+        azimuth=CAMERA["azimuth"],
+        elevation=CAMERA["elevation"],
         lookat=(0.0, 0.0, 0.8),
         overlay=lambda _data: scene.overlay_points,
         path=path,
