@@ -195,6 +195,25 @@ def test_keyboard_steps_clamps_and_stops() -> None:
     assert kb.take_reset() and not kb.take_reset()
 
 
+def test_keyboard_steps_through_more_styles_than_number_keys() -> None:
+    names = tuple(f"s{i}" for i in range(12))
+    kb = KeyboardSource(CommandRanges(1.0, max_yaw_rate=1.0, styles=names))
+    kb.press(ord("."))  # from none: the first
+    assert kb.poll(0.0).style == "s0"
+    kb.press(ord("9"))
+    for _ in range(3):
+        kb.press(ord("."))
+    assert kb.poll(0.0).style == "s11"  # beyond the number keys
+    kb.press(ord("."))
+    assert kb.poll(0.0).style == "s0"  # round the list
+    kb.press(ord(","))
+    assert kb.poll(0.0).style == "s11" and kb.message == "style s11"
+    kb.press(ord("0"))
+    assert kb.poll(0.0).style is None and kb.message == "default style"
+    kb.press(ord(","))  # from none backwards: the last
+    assert kb.poll(0.0).style == "s11"
+
+
 class FakePad:
     def __init__(self) -> None:
         self.ax: list[float] | None = [0.0, 0.0, 0.0, 0.0]

@@ -89,6 +89,31 @@ def test_a_turn_command_turns_the_future_and_picks_the_gait_by_speed() -> None:
     assert ch.labels["gait"].argmax() == ch.spec.vocab["gait"].index("idle")
 
 
+class _ResetAt(TimelineSource):
+    """A timeline that asks for a reset before frame ``frame``, as the keyboard's R does."""
+
+    def __init__(self, frame: int) -> None:
+        super().__init__([(0.0, Command(1.0))], 3.0)
+        self.frame, self.asked = frame, 0
+
+    def take_reset(self) -> bool:
+        self.asked += 1
+        return self.asked == self.frame + 1
+
+
+def test_a_reset_puts_the_character_back_and_keep_going_ends_the_run() -> None:
+    ch = Character(synthetic_model(constant_output((0.03, 0.0, 0.0))))
+    run = run_character(ch, _ResetAt(30), 3.0)
+    x = run.root[:, 0]
+    assert x[29] == pytest.approx(30 * 0.03, abs=1e-5)
+    assert x[30] == pytest.approx(x[0], abs=1e-6) and x[-1] > x[29]
+    frames: list[int] = []
+    source = TimelineSource([(0.0, Command(1.0))], 3.0)
+    run = run_character(ch, source, 3.0, on_frame=lambda c: frames.append(1),
+                        keep_going=lambda: len(frames) < 5)  # fmt: skip
+    assert len(run.t) == 5
+
+
 def test_judge_reports_sliding_bones_and_command_errors() -> None:
     # root 0.03 m a frame ahead = 0.9 m/s against 0.9 m/s asked; the foot predicted down while
     # it travels with the root: it slides 0.03 m a frame
