@@ -138,16 +138,23 @@ class Character:
 
     def _label_name(self, kind: str, cmd: Command) -> str:
         """The command's style where this kind has it; else the gait of the target speed
-        (for ``gait``, by the labeller's thresholds); else the kind's default."""
+        (for ``gait``, by the labeller's thresholds; for another gait kind, the moving name
+        whose mocap speed is nearest, the default when slower than the first threshold); else
+        the kind's default."""
         names = self.spec.vocab[kind]
         if cmd.style in names:
             return str(cmd.style)
+        gait_names, speeds = self.spec.gaits
+        speed = float(np.hypot(*self.trajectory.target[:2]))
         if kind == "gait":
-            gait_names, speeds = self.spec.gaits
-            speed = float(np.hypot(*self.trajectory.target[:2]))
             name = gait_names[int(np.searchsorted(speeds, speed, side="right"))]
             if name in names:
                 return name
+        per = self.spec.label_speeds.get(kind)
+        if per and speeds and speed >= speeds[0]:
+            moving = {n: v for n, v in per.items() if v >= speeds[0] and n in names}
+            if moving:
+                return min(moving, key=lambda n: abs(moving[n] - speed))
         return self.spec.label_default[kind]
 
     def blended_future(self) -> tuple[np.ndarray, np.ndarray]:

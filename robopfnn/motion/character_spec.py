@@ -43,6 +43,8 @@ class CharacterSpec:
         vocab: Vocabulary of each one-hot label kind, in the input's order.
         label_default: The name each kind takes when nothing picks one.
         gaits: Gait names from slow to fast and the speeds between them [m/s].
+        label_speeds: Per gait kind other than ``gait`` (a quadruped's ``footfall``), the
+            median speed of each name in the mocap [m/s] (empty for older models).
         bone_lengths_m: The mocap's bone length of each joint to its parent ``(J,)`` [m].
         joint_lo_m, joint_hi_m: The mocap's range of each joint in the root frame ``(J, 3)``.
         mocap_sliding_m: Median foot sliding of the mocap's contacts [m/frame], or None.
@@ -59,6 +61,7 @@ class CharacterSpec:
     vocab: dict[str, tuple[str, ...]]
     label_default: dict[str, str]
     gaits: tuple[tuple[str, ...], tuple[float, ...]]
+    label_speeds: dict[str, dict[str, float]]
     bone_lengths_m: np.ndarray
     joint_lo_m: np.ndarray
     joint_hi_m: np.ndarray
@@ -82,6 +85,19 @@ class CharacterSpec:
         keep = [j for j in self.body_joints if self.parents[j] in body
                 and self.bone_lengths_m[j] > 1e-4]  # fmt: skip
         return np.asarray(keep, dtype=np.int64)
+
+
+def _character_meta(model: PFNNModel) -> dict[str, Any]:
+    meta = model.train_config.get("character")
+    return meta if isinstance(meta, dict) else {}
+
+
+def _label_speeds(
+    model: PFNNModel, vocab: dict[str, tuple[str, ...]]
+) -> dict[str, dict[str, float]]:
+    stored = _character_meta(model).get("label_speeds_mps", {})
+    return {k: {n: float(v) for n, v in per.items()} for k, per in stored.items()
+            if k != "gait" and k in vocab}  # fmt: skip
 
 
 def _need(model: PFNNModel, what: str) -> Any:
@@ -161,6 +177,7 @@ def character_spec(model: PFNNModel, character: str | None = None) -> CharacterS
         vocab=vocab,
         label_default={k: str(v) for k, v in _need(model, "label_default").items()},
         gaits=(gait_names, tuple(float(v) for v in _need(model, "gait_thresholds_mps"))),
+        label_speeds=_label_speeds(model, vocab),
         bone_lengths_m=np.asarray(_need(model, "bone_lengths_m"), dtype=float),
         joint_lo_m=np.asarray(_need(model, "joint_pos_lo_m"), dtype=float).reshape(n_joints, 3),
         joint_hi_m=np.asarray(_need(model, "joint_pos_hi_m"), dtype=float).reshape(n_joints, 3),

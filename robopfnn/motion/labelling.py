@@ -5,7 +5,8 @@ skeleton kind (``auto``: see :func:`guess_skeleton`), the
 ground fit and contacts (:mod:`robopfnn.motion.contacts`), the root trajectory (the hips
 projected on the floor, facing from the hip and shoulder pairs,
 :mod:`robopfnn.motion.trajectory`), the phase
-(:mod:`robopfnn.motion.phase_label`) and gait/style labels (:mod:`robopfnn.motion.styles`).
+(:mod:`robopfnn.motion.phase_label`) and gait/style labels (:mod:`robopfnn.motion.styles`;
+for a quadruped also the gait of its footfalls, ``footfall``, :mod:`robopfnn.motion.footfalls`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from robopfnn.motion.contacts import (
     onsets,
     side_of,
 )
+from robopfnn.motion.footfalls import footfall_gait
 from robopfnn.motion.phase_label import (
     PhaseConfig,
     biped_phase,
@@ -199,6 +201,11 @@ def label_bvh(bvh: BVH, config: LabelConfig | None = None, source: str | Path = 
     )
     gait, gait_names = speed_gait(clip.speed(), fps, skeleton, cfg.gait)
     labels: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {"gait": (gait, gait_names)}
+    if skeleton == "quadruped" and len(groups) == 4:
+        hips = pos[:, root, UP_AXIS]
+        steps, step_names, found_strides = footfall_gait(contacts, clip.speed(), hips, fps)
+        labels["footfall"] = (steps, step_names)
+        meta["footfall_strides"] = len(found_strides)
     if source:
         labels.update(_bandai_labels(source, clip.n_frames))
     return with_labels(clip, labels)

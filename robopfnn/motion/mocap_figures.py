@@ -17,7 +17,10 @@ into the model file, so that a model runs and is judged without its clips:
 - ``command_ranges``: the root velocities the clips move at (forward, backward, sideways, turn,
   95th percentiles of a one-second average), the range a character is steered within;
 - ``label_default``: the most frequent name of each label kind; ``gait_thresholds_mps``: the
-  labeller's speeds between consecutive gaits (a character picks its gait by them).
+  labeller's speeds between consecutive gaits (a character picks its gait by them);
+- ``label_speeds_mps``: for the gait kinds among the labels (:data:`GAIT_KINDS`), the median
+  root speed of each name's frames [m/s] (a character picks the gait nearest the commanded
+  speed by them).
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ from robopfnn.motion.clip import Clip, ground
 from robopfnn.motion.styles import GaitConfig
 from robopfnn.motion.trajectory import normalize, root_motion
 
+GAIT_KINDS = ("gait", "footfall")
+"""Label kinds whose names are gaits, which follow the speed where no style is asked for."""
 RANGE_PERCENTILE = 95.0
 """Percentile of the clips' velocities taken as a character's command range."""
 
@@ -139,4 +144,23 @@ def character_reference(
         "command_ranges": command_ranges(clips),
         "label_default": default,
         "gait_thresholds_mps": list(thresholds),
+        "label_speeds_mps": label_speeds(clips, [k for k in vocab if k in GAIT_KINDS]),
     }
+
+
+def label_speeds(clips: Sequence[Clip], kinds: Sequence[str]) -> dict[str, dict[str, float]]:
+    """The median one-second root speed of each name's frames per label kind [m/s]."""
+    out: dict[str, dict[str, float]] = {}
+    for kind in kinds:
+        per: dict[str, list[np.ndarray]] = {}
+        for c in clips:
+            if c.n_frames < 2:
+                continue
+            v = np.hypot(*_clip_velocity(c)[:, :2].T)
+            start = (c.n_frames - len(v)) // 2  # each average's middle frame
+            ids = c.labels[kind][start : start + len(v)]
+            for i, name in enumerate(c.label_names[kind]):
+                per.setdefault(name, []).append(v[ids == i])
+        out[kind] = {n: round(float(np.median(np.concatenate(a))), 4)
+                     for n, a in per.items() if sum(x.size for x in a)}  # fmt: skip
+    return out
