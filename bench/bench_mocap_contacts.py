@@ -1,5 +1,7 @@
 """Foot contacts as the labeller finds them on real mocap: stance and double support per
-dataset and content (human walks), duty factor per gait label (dog).
+dataset and content (human walks), duty factor per gait label (dog), and the dog's footfall
+gaits (:mod:`robopfnn.motion.footfalls`): frames, duty factor, median speed, strides and how
+far their touchdown lags lie from the gait's template.
 
 Human walking has a foot down about 60 % of the time and both feet about 20 % (heel strike to
 toe-off); a dog's duty factor is about 0.6-0.75 at a walk and 0.5 at a trot.
@@ -43,12 +45,12 @@ def _human(files: list[Path]) -> dict[str, Any]:
                 "double_support": round(a[2] / a[0], 3)} for k, a in acc.items()}  # fmt: skip
 
 
-def _dog(files: list[Path]) -> dict[str, Any]:
-    """Duty factor (the share of frames a paw is down, over the four) per gait label."""
+def _dog(files: list[Path], kind: str = "gait") -> dict[str, Any]:
+    """Duty factor (the share of frames a paw is down, over the four) per label of ``kind``."""
     acc: dict[str, list[float]] = {}
     for f in files:
         clip = label_file(f)
-        gait, names = clip.labels["gait"], clip.label_names["gait"]
+        gait, names = clip.labels[kind], clip.label_names[kind]
         for gi, name in enumerate(names):
             on = gait == gi
             if on.any():
@@ -56,6 +58,39 @@ def _dog(files: list[Path]) -> dict[str, Any]:
                 a[0] += int(on.sum())
                 a[1] += float(clip.contacts[on].mean(axis=1).sum())
     return {k: {"frames": int(a[0]), "duty": round(a[1] / a[0], 3)} for k, a in acc.items()}
+
+
+def _footfalls(files: list[Path]) -> dict[str, Any]:
+    """Per footfall gait: frames, duty, median speed, strides, template distance (median, p90),
+    and the share of moving frames (speed >= 0.25 m/s) inside a classified stride."""
+    from robopfnn.motion.clip import UP_AXIS
+    from robopfnn.motion.footfalls import footfall_gait
+
+    out = _dog(files, "footfall")
+    speeds: dict[str, list[np.ndarray]] = {}
+    dist: dict[str, list[float]] = {}
+    moving = covered = 0
+    for f in files:
+        clip = label_file(f)
+        hips = clip.positions[:, clip.joint_names.index(clip.meta["root_joint"]), UP_AXIS]
+        ids, names, found = footfall_gait(clip.contacts, clip.speed(), hips, clip.fps)
+        inside = np.zeros(len(ids), bool)
+        for s in found:
+            dist.setdefault(s.gait, []).append(s.template_distance)
+            inside[s.start : s.stop] = True
+        fast = clip.speed() >= 0.25
+        moving += int(fast.sum())
+        covered += int((fast & inside).sum())
+        for i, n in enumerate(names):
+            speeds.setdefault(n, []).append(clip.speed()[ids == i])
+    for n, entry in out.items():
+        entry["speed_median_mps"] = round(float(np.median(np.concatenate(speeds[n]))), 3)
+        d = dist.get(n, [])
+        entry["strides"] = len(d)
+        if d:
+            entry["template_distance_median"] = round(float(np.median(d)), 3)
+            entry["template_distance_p90"] = round(float(np.percentile(d, 90)), 3)
+    return {"gaits": out, "moving_frames_in_strides": round(covered / max(moving, 1), 3)}
 
 
 def main() -> None:
@@ -70,6 +105,9 @@ def main() -> None:
             raise SystemExit(f"no {pattern} under {args.mocap / sub}")
         t0 = time.perf_counter()
         out[name] = _dog(files) if name == "dog" else _human(files)
+        if name == "dog":
+            out["dog_footfalls"] = _footfalls(files)
+            print("dog_footfalls", json.dumps(out["dog_footfalls"]), flush=True)
         out[name + "_wall_s"] = round(time.perf_counter() - t0, 1)
         print(name, json.dumps(out[name]), flush=True)
     if args.json:
