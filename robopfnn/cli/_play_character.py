@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,8 @@ def play_character(args: argparse.Namespace) -> int:
         "commands": named,
         "mode": character.cfg.mode,
     }
+    if args.robot is not None:
+        summary["follower"] = _follow(args, run, spec)
     if args.video:
         summary["video"] = str(args.video)
     if late is not None:
@@ -74,7 +77,7 @@ def _run(args: argparse.Namespace, character: Any, source: Any, seconds: float
     from robopfnn.motion.character_run import run_character
     from sim.character.skeleton import SkeletonScene, frame_hook, skeleton_recorder
 
-    if args.headless and not args.video:
+    if args.headless and (not args.video or args.robot is not None):
         return run_character(character, source, seconds), None
     scene = SkeletonScene(character.spec)
     if args.headless:
@@ -99,11 +102,32 @@ def _run(args: argparse.Namespace, character: Any, source: Any, seconds: float
     return run, viewer.late_steps
 
 
+def _follow(args: argparse.Namespace, run: Any, spec: Any) -> dict[str, Any]:
+    """The robot's kinematic following of the run, its metrics, and its video (``--video``:
+    the replay's picture, the character's skeleton beside the robot)."""
+    from robopfnn.cli.replay import SKELETON_MAPS, joint_speeds
+    from sim.character.follow import follow
+    from sim.replay.maps import shipped_map_path
+    from sim.replay.metrics import kinematic_metrics
+
+    map_path = shipped_map_path(args.robot, SKELETON_MAPS[spec.skeleton])
+    rc, clip, _ = follow(run, spec, args.robot, joint_speeds(args.robot), map_path,
+                         progress=sys.stderr.isatty())  # fmt: skip
+    metrics = kinematic_metrics(rc)
+    out = {"robot": args.robot, "map": str(map_path), "mode": "kinematic",
+           **{k: v for k, v in metrics.items() if not isinstance(v, dict)}}  # fmt: skip
+    if args.video:
+        from sim.replay.video import write_video
+
+        write_video(rc, clip, args.video)
+    return out
+
+
 def _refuse(args: argparse.Namespace) -> Path:
     """The model file; refuses what a character run has no use for."""
-    if args.robot is not None:
-        raise ConfigError("a robot following the character (--robot with --character) is not "
-                          "built yet; drop --robot")  # fmt: skip
+    if args.robot is not None and not args.headless:
+        raise ConfigError("a robot follows the character headless (its poses are retargeted "
+                          "after the run): add --headless")  # fmt: skip
     for flag, given in (("--expert", args.expert), ("--goals", args.goals),
                         ("--scene", args.scene), ("--plot", args.plot)):  # fmt: skip
         if given:

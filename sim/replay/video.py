@@ -91,8 +91,11 @@ def robot_size(rc: RetargetedClip) -> float:
 
 
 def bones(clip: Clip) -> list[tuple[int, int]]:
-    """``(parent, child)`` joint pairs joined by a bone of steady length (see
-    :data:`BONE_STRETCH`)."""
+    """``(parent, child)`` joint pairs joined by a bone: those the clip names
+    (``meta["bones"]``, as a character's run does: its predicted bones stretch), else those of
+    steady length (see :data:`BONE_STRETCH`)."""
+    if "bones" in clip.meta:
+        return [(int(p), int(c)) for p, c in clip.meta["bones"]]
     out = []
     for j, p in enumerate(clip.parents):
         if p < 0:
