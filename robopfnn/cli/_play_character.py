@@ -47,6 +47,7 @@ def play_character(args: argparse.Namespace) -> int:
     source, named = _source(args, spec.ranges)
     default_s = RANDOM_SECONDS if args.headless else VIEWER_SECONDS
     seconds = args.seconds or getattr(source, "duration_s", default_s)
+    map_path = _follow_map(args, spec) if args.robot is not None else None
     character = Character(model, spec=spec)
     run, late = _run(args, character, source, seconds)
     summary: dict[str, Any] = {
@@ -56,8 +57,8 @@ def play_character(args: argparse.Namespace) -> int:
         "commands": named,
         "mode": character.cfg.mode,
     }
-    if args.robot is not None:
-        summary["follower"] = _follow(args, run, spec)
+    if map_path is not None:
+        summary["follower"] = _follow(args, run, spec, map_path)
     if args.video:
         summary["video"] = str(args.video)
     if late is not None:
@@ -102,15 +103,25 @@ def _run(args: argparse.Namespace, character: Any, source: Any, seconds: float
     return run, viewer.late_steps
 
 
-def _follow(args: argparse.Namespace, run: Any, spec: Any) -> dict[str, Any]:
+def _follow_map(args: argparse.Namespace, spec: Any) -> Path:
+    """The map of the character's skeleton onto ``--robot``, checked against the skeleton
+    before anything runs."""
+    from robopfnn.cli.replay import SKELETON_MAPS
+    from sim.replay.maps import check_skeleton, load_map, shipped_map_path
+
+    path = shipped_map_path(args.robot, SKELETON_MAPS[spec.skeleton])
+    contacts = [spec.joint_names[k] for k in spec.contact_joints]
+    check_skeleton(load_map(path), spec.joint_names, contacts, f"the {args.character}")
+    return path
+
+
+def _follow(args: argparse.Namespace, run: Any, spec: Any, map_path: Path) -> dict[str, Any]:
     """The robot's kinematic following of the run, its metrics, and its video (``--video``:
     the replay's picture, the character's skeleton beside the robot)."""
-    from robopfnn.cli.replay import SKELETON_MAPS, joint_speeds
+    from robopfnn.cli.replay import joint_speeds
     from sim.character.follow import follow
-    from sim.replay.maps import shipped_map_path
     from sim.replay.metrics import kinematic_metrics
 
-    map_path = shipped_map_path(args.robot, SKELETON_MAPS[spec.skeleton])
     rc, clip, _ = follow(run, spec, args.robot, joint_speeds(args.robot), map_path,
                          progress=sys.stderr.isatty())  # fmt: skip
     metrics = kinematic_metrics(rc)

@@ -87,7 +87,7 @@ def test_headless_play_follows_a_timeline_file(model_file: Path, tmp_path: Path)
     [
         (["--model", "biped"], "model is for robot 'biped', not a mocap character"),
         ([], "--character human needs --model MODEL"),
-        (["--model", "MODEL", "--robot", "biped"], "not built yet; drop --robot"),
+        (["--model", "MODEL", "--robot", "biped"], "that the human lacks"),
         (["--model", "MODEL", "--expert"], "--expert is for the robots"),
     ],
 )
