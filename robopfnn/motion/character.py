@@ -15,7 +15,10 @@ The loop of the original PFNN demo (Holden, Komura & Saito 2017), once per frame
 4. the root moves by the predicted root motion, the phase advances by the predicted increment,
    the predicted future is kept for step 2 of the next frame, and the pose fed back is the
    predicted one blended (``joint_smooth``, the demo's 0.5) with the last pose carried on by
-   the predicted velocities.
+   the predicted velocities;
+5. the pose shown (:meth:`Character.world_joints`) holds each foot where it landed while the
+   network calls it down, by the demo's foot IK (:mod:`robopfnn.motion.foot_lock`;
+   ``foot_lock=None``: as predicted); the network is fed its own prediction.
 
 World frame: metres, z up, the floor at ``z = 0``; the root's heading ``yaw`` [rad] about z.
 The root frame (the network's) is x forward, y left, z up, its origin on the floor under the
@@ -33,6 +36,7 @@ from robopfnn.command.trajectory import BlendConfig, CommandTrajectory, blend_sh
 from robopfnn.errors import ConfigError
 from robopfnn.geometry import TWO_PI
 from robopfnn.motion.character_spec import CharacterSpec, character_spec
+from robopfnn.motion.foot_lock import FootLock, FootLockConfig
 from robopfnn.motion.trajectory import normalize, to_local
 from robopfnn.pfnn.modelfile import PFNNModel
 from robopfnn.pfnn.runtime import Mode, PFNNRuntime
@@ -49,6 +53,7 @@ class CharacterConfig:
         label_smooth: Share of the way the labels move to the command's per frame.
         correct: Start the future samples from the network's predicted future (the demo);
             False: from the desired trajectory alone.
+        foot_lock: The shown pose's foot IK (None: feet shown as predicted).
     """
 
     mode: Mode = "cubic"
@@ -56,6 +61,7 @@ class CharacterConfig:
     joint_smooth: float = 0.5
     label_smooth: float = 0.1
     correct: bool = True
+    foot_lock: FootLockConfig | None = field(default_factory=FootLockConfig)
 
     def __post_init__(self) -> None:
         if not (0 < self.joint_smooth <= 1 and 0 < self.label_smooth <= 1):
@@ -102,6 +108,9 @@ class Character:
         self._share_pos = blend_shares(s.n_future, self.cfg.blend.bias_pos)
         self._share_dir = blend_shares(s.n_future, self.cfg.blend.bias_dir)
         self._hist_len = int(-s.offsets.min()) + 1
+        lock = self.cfg.foot_lock
+        self._lock = None if lock is None else FootLock(s.parents, s.contact_joints,
+                                                        s.bone_lengths_m, s.fps, lock)  # fmt: skip
         self.reset()
 
     def reset(self, xy: tuple[float, float] = (0.0, 0.0), yaw: float = 0.0) -> None:
@@ -118,6 +127,9 @@ class Character:
         self.labels = {k: self._one_hot(k, s.label_default[k]) for k in s.vocab}
         self._hist_labels = {k: np.tile(v, (n, 1)) for k, v in self.labels.items()}
         self.trajectory.reset()
+        if self._lock is not None:
+            self._lock.reset()
+        self._shown = self.network_joints()
 
     def _one_hot(self, kind: str, name: str) -> np.ndarray:
         out = np.zeros(len(self.spec.vocab[kind]))
@@ -211,6 +223,8 @@ class Character:
         self.future_pos = y[out["traj_next_pos"]].reshape(-1, 2)
         self.future_dir = normalize(y[out["traj_next_dir"]].reshape(-1, 2))
         self._push_history()
+        raw = self.network_joints()
+        self._shown = raw if self._lock is None else self._lock(raw, self.contacts)
 
     def _push_history(self) -> None:
         self._hist_xy = np.roll(self._hist_xy, -1, axis=0)
@@ -225,7 +239,12 @@ class Character:
     # views --------------------------------------------------------------------------------
 
     def world_joints(self) -> np.ndarray:
-        """Joint positions in the world ``(J, 3)`` [m]."""
+        """Joint positions shown in the world ``(J, 3)`` [m]: the network's, the stance feet
+        held by the foot IK (see the module docstring, step 5)."""
+        return self._shown.copy()
+
+    def network_joints(self) -> np.ndarray:
+        """The network's joint positions in the world ``(J, 3)`` [m]."""
         out = self.pose.copy()
         out[:, :2] = self.pose[:, :2] @ _rot(self.yaw).T + self.root_xy
         return out

@@ -4,11 +4,14 @@
 :class:`~robopfnn.motion.character.Character`, recording a :class:`CharacterRun`.
 :func:`judge_run` measures it against its own mocap (the figures its model carries):
 
-- ``foot_sliding_median_m_per_frame``: horizontal travel of each contact joint between frames
-  the network calls it down on both, beside ``mocap_foot_sliding_median_m_per_frame``, the same
-  on the training clips' labelled contacts;
+- ``foot_sliding_median_m_per_frame``: horizontal travel of each contact joint as shown (the
+  foot IK holding stance feet, :mod:`robopfnn.motion.foot_lock`) between frames the network
+  calls it down on both, beside ``mocap_foot_sliding_median_m_per_frame``, the same on the
+  training clips' labelled contacts, and ``foot_sliding_network_median_m_per_frame``, the same
+  of the network's own joints (without the foot IK);
 - ``bone_length_error_max_m`` / ``_median_m``: ``|bone - mocap bone|`` over every body bone and
-  frame (the network predicts joint positions, so bones can stretch);
+  frame of the network's joints (it predicts joint positions, so bones can stretch; the foot
+  IK's legs keep the mocap's lengths, so the network's are the stricter measure);
 - ``speed_error_median_mps`` / ``yaw_rate_error_median_radps``: the root velocity over one
   second centred on each frame, in the heading's frame at its middle, against the command in
   force, leaving out ``settle_s`` after each change and the half window before it;
@@ -48,7 +51,8 @@ class CharacterRun:
         t: Time of each frame ``(T,)`` [s].
         commanded: The command's ``(vx, vy, yaw_rate)`` ``(T, 3)``.
         root: Root ``(x, y, yaw)`` after each frame ``(T, 3)`` [m, m, rad], yaw unwrapped.
-        joints: World joint positions ``(T, J, 3)`` [m]; ``local``: the same in the root frame.
+        joints: World joint positions shown ``(T, J, 3)`` [m]; ``network``: the network's
+            (without the foot IK); ``local``: the network's in the root frame.
         contacts: Predicted contacts ``(T, K)``; ``phase``: ``(T,)`` [rad].
         changes: Times the command changed [s].
     """
@@ -58,6 +62,7 @@ class CharacterRun:
     commanded: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     root: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     joints: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    network: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     local: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     contacts: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     phase: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -80,6 +85,7 @@ def run_character(
     source asks for (the keyboard's R) puts the character back where it started."""
     dt = 1.0 / character.spec.fps
     t_s, cmds, roots, joints, local, contacts, phase = [], [], [], [], [], [], []
+    network = []
     changes: list[float] = []
     last = None
     x0, y0, yaw0 = float(character.root_xy[0]), float(character.root_xy[1]), character.yaw
@@ -98,6 +104,7 @@ def run_character(
         cmds.append(cmd.velocity)
         roots.append((*character.root_xy, character.yaw))
         joints.append(character.world_joints())
+        network.append(character.network_joints())
         local.append(character.pose.copy())
         contacts.append(character.contacts.copy())
         phase.append(character.phase)
@@ -112,6 +119,7 @@ def run_character(
         commanded=np.asarray(cmds, dtype=float).reshape(-1, 3),
         root=root,
         joints=np.asarray(joints, dtype=float).reshape(-1, j, 3),
+        network=np.asarray(network, dtype=float).reshape(-1, j, 3),
         local=np.asarray(local, dtype=float).reshape(-1, j, 3),
         contacts=np.asarray(contacts, dtype=float).reshape(-1, k),
         phase=np.asarray(phase, dtype=float),
@@ -157,8 +165,11 @@ def judge_run(
     """The figures of the module docstring, JSON-able (None where nothing was measured)."""
     feet = run.joints[:, spec.contact_joints, :2]
     sliding = foot_sliding(feet, run.contacts)
+    raw = run.network[:, spec.contact_joints, :2] if len(run.network) else feet
+    raw_sliding = foot_sliding(raw, run.contacts)
     bones = spec.bones
-    err = np.abs(bone_lengths(run.joints, spec.parents)[:, bones] - spec.bone_lengths_m[bones])
+    net = run.network if len(run.network) else run.joints
+    err = np.abs(bone_lengths(net, spec.parents)[:, bones] - spec.bone_lengths_m[bones])
     vel, _ = measured_velocity(run)
     keep = judged_frames(run)
     speed_err = np.linalg.norm(vel[keep, :2] - run.commanded[keep, :2], axis=1)
@@ -170,10 +181,11 @@ def judge_run(
     )
     beyond = np.maximum(lo - body, body - hi).max(axis=(1, 2)) if body.size else np.zeros(0)
     outside = beyond > 0
-    finite = bool(np.all(np.isfinite(run.joints)))
+    finite = bool(np.all(np.isfinite(run.joints)) and np.all(np.isfinite(net)))
     return {
         "foot_sliding_median_m_per_frame": _median(sliding),
         "mocap_foot_sliding_median_m_per_frame": spec.mocap_sliding_m,
+        "foot_sliding_network_median_m_per_frame": _median(raw_sliding),
         "bone_length_error_max_m": float(err.max()) if err.size and finite else None,
         "bone_length_error_median_m": _median(err) if finite else None,
         "speed_error_median_mps": _median(speed_err),

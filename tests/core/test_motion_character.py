@@ -120,7 +120,8 @@ def test_judge_reports_sliding_bones_and_command_errors() -> None:
     ch = Character(synthetic_model(constant_output((0.03, 0.0, 0.0))))
     run = run_character(ch, TimelineSource([(0.0, Command(0.9))], 4.0), 4.0)
     j = judge_run(run, ch.spec)
-    assert j["foot_sliding_median_m_per_frame"] == pytest.approx(0.03, abs=1e-6)
+    assert j["foot_sliding_network_median_m_per_frame"] == pytest.approx(0.03, abs=1e-6)
+    assert j["foot_sliding_median_m_per_frame"] < 0.03  # the foot IK holds it while it can
     assert j["mocap_foot_sliding_median_m_per_frame"] == 0.001
     assert j["speed_error_median_mps"] == pytest.approx(0.0, abs=1e-6)
     assert j["yaw_rate_error_median_radps"] == pytest.approx(0.0, abs=1e-6)

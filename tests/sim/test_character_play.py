@@ -64,7 +64,7 @@ def test_headless_play_writes_the_judged_json_and_a_video(
     assert rc == 0, capsys.readouterr().err
     r = json.loads(out.read_text())
     assert all(k in r for k in KEYS)
-    assert r["foot_sliding_median_m_per_frame"] == pytest.approx(0.03, abs=1e-6)
+    assert r["foot_sliding_network_median_m_per_frame"] == pytest.approx(0.03, abs=1e-6)
     assert r["commands"] == "random timeline of seed 3" and r["diverged"] is False
     assert len(r["trace"]["t"]) == 90 and video.stat().st_size > 1000
     assert "play --character human" in capsys.readouterr().out
