@@ -144,12 +144,16 @@ def _refuse(args: argparse.Namespace) -> Path:
         if given:
             raise ConfigError(f"{flag} is for the robots; a character takes --commands")
     path = chosen_model(args.model)
-    if path is None:
+    if path is not None:
+        return path
+    from robopfnn.models import default_model_path, shipped_robots
+
+    if args.character not in shipped_robots():
         raise ConfigError(
             f"--character {args.character} needs --model MODEL (a PFNN trained on mocap: "
-            "label -> dataset -> train); none ships yet"
+            "label -> dataset -> train); none ships for it"
         )
-    return path
+    return default_model_path(args.character)
 
 
 def _source(args: argparse.Namespace, ranges: Any) -> tuple[Any, str]:

@@ -282,7 +282,12 @@ def check_compatible(
 ) -> None:
     """Raise :class:`ModelMismatchError` if ``model`` does not fit the given robot/layouts."""
     if robot is not None and model.robot != robot:
-        raise ModelMismatchError(f"{source}: model is for robot {model.robot!r}, not {robot!r}")
+        hint = ""
+        if model.robot.startswith("mocap-"):  # a character trained on mocap
+            hint = " (a mocap character: run it with play --character human|dog --model MODEL)"
+        raise ModelMismatchError(
+            f"{source}: model is for robot {model.robot!r}, not {robot!r}{hint}"
+        )
     if joint_names is not None:
         want = tuple(joint_names)
         if model.joint_names != want:
