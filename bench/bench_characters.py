@@ -5,7 +5,9 @@ Reports, over ``--timelines`` seeded timelines of ``--seconds`` each (seeds from
 the character's own command ranges, so inside the data's speeds):
 
 - foot sliding on predicted-contact frames (median of the runs' medians) beside the mocap's
-  own on its contact frames, and their ratio (target <= 1.5);
+  own on its contact frames, and their ratio (target <= 1.5), of the pose shown (the foot IK
+  holds a stance foot where it landed, so this is small by construction) and of the network's
+  own joints (what it learnt);
 - bone-length error (largest over all runs), speed and turn-rate error against the command
   (median of the runs' medians), runs flagged diverged;
 - per style (every gait or style name the model takes): one timeline held in that style,
@@ -58,13 +60,16 @@ def timelines(model: Any, spec: Any, seeds: range, seconds: float) -> dict[str, 
         src = random_timeline(spec.ranges, np.random.default_rng(s), seconds)
         runs.append(judge_run(run_character(Character(model, spec=spec), src, seconds), spec))
     slide = _median([r["foot_sliding_median_m_per_frame"] for r in runs])
+    net = _median([r["foot_sliding_network_median_m_per_frame"] for r in runs])
     mocap = spec.mocap_sliding_m
     bones = [r["bone_length_error_max_m"] for r in runs if r["bone_length_error_max_m"]]
     return {
         "timelines": len(runs),
         "foot_sliding_median_m_per_frame": slide,
         "mocap_foot_sliding_median_m_per_frame": mocap,
-        "sliding_ratio": round(slide / mocap, 2) if slide and mocap else None,
+        "sliding_ratio": round(slide / mocap, 2) if slide is not None and mocap else None,
+        "foot_sliding_network_median_m_per_frame": net,
+        "network_sliding_ratio": round(net / mocap, 2) if net is not None and mocap else None,
         "bone_length_error_max_m": round(max(bones), 4) if bones else None,
         "speed_error_median_mps": _median([r["speed_error_median_mps"] for r in runs]),
         "yaw_rate_error_median_radps": _median([r["yaw_rate_error_median_radps"] for r in runs]),

@@ -23,7 +23,7 @@ import numpy as np
 from robopfnn.command.command import Command
 from robopfnn.command.sources import KeyboardSource
 from sim.steer import SteerRun, measured_velocity
-from sim.viewer import OVERLAY_PERIOD_S, LiveWindow
+from sim.viewer import OVERLAY_PERIOD_S, LiveWindow, WindowSession
 
 SPEED_TAU_S = 0.5
 """Time constant of the overlay's measured speed [s]: about a gait cycle, so that the sway
@@ -53,7 +53,7 @@ def base_velocity(data: mujoco.MjData, base_body: int) -> tuple[float, float, fl
     return (c * v[3] + s * v[4], -s * v[3] + c * v[4], float(v[2]))
 
 
-class ViewerSession:
+class ViewerSession(WindowSession):
     """The viewer side of a live run (pass :meth:`frame` as the loop's ``on_frame``,
     :meth:`command` as ``on_command``, :meth:`running` as ``keep_going``).
 
@@ -79,32 +79,19 @@ class ViewerSession:
         self.keyboard = keyboard
         self.base_body = base_body
         self.policy = policy
-        self._keys: queue.SimpleQueue[int] = queue.SimpleQueue()
-        self.window = LiveWindow(realtime, launch, overlay_period_s, self._keys.put)
+        self.keys: queue.SimpleQueue[int] = queue.SimpleQueue()
+        self.window = LiveWindow(realtime, launch, overlay_period_s, self.keys.put)
         self.cmd = Command(stop=True)
         self.speed = np.zeros(3)
         """The base's velocity (forward, left, yaw rate), low-passed over ``SPEED_TAU_S``."""
         self._speed_t: float | None = None
-
-    @property
-    def handle(self) -> Any:
-        """The viewer's handle (None until the first frame)."""
-        return self.window.handle
-
-    @property
-    def late_steps(self) -> int:
-        return self.window.late_steps
 
     def command(self, cmd: Command) -> None:
         self.cmd = cmd
 
     def take_keys(self) -> None:
         """Hand the queued key presses to the keyboard source."""
-        while True:
-            try:
-                self.keyboard.press(self._keys.get_nowait())
-            except queue.Empty:
-                return
+        self.hand_keys(self.keyboard)
 
     def frame(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         self.window.open(model, data)
@@ -127,12 +114,6 @@ class ViewerSession:
         phase = float(getattr(self.policy, "phase", math.nan))
         speed = (float(self.speed[0]), float(self.speed[1]), float(self.speed[2]))
         return overlay_lines(self.cmd, speed, phase, self.cmd.style, self.keyboard.message)
-
-    def running(self) -> bool:
-        return self.window.running()
-
-    def close(self) -> None:
-        self.window.close()
 
 
 def run_trace(

@@ -13,6 +13,7 @@ would never end. :class:`sim.play.ViewerSession` (a legged robot under keys) and
 from __future__ import annotations
 
 import math
+import queue
 import time
 from collections.abc import Callable, Hashable
 from typing import Any
@@ -94,3 +95,36 @@ class LiveWindow:
     def close(self) -> None:
         if self.handle is not None:
             self.handle.close()
+
+
+class WindowSession:
+    """What the live sessions built on a :class:`LiveWindow` share: the handle, the late
+    steps, whether the window is open, closing it, and key presses queued by the viewer's
+    thread for the loop's (a subclass sets ``window``, and ``keys`` where it takes keys)."""
+
+    window: LiveWindow
+    keys: queue.SimpleQueue[int] | None = None
+
+    @property
+    def handle(self) -> Any:
+        """The viewer's handle (None until the first frame)."""
+        return self.window.handle
+
+    @property
+    def late_steps(self) -> int:
+        """Steps that ran more than :data:`sim.realtime.LATE_S` behind the wall clock."""
+        return self.window.late_steps
+
+    def hand_keys(self, keyboard: Any) -> None:
+        """Hand the queued key presses to ``keyboard`` (its ``press``), on the loop's thread."""
+        while self.keys is not None:
+            try:
+                keyboard.press(self.keys.get_nowait())
+            except queue.Empty:
+                return
+
+    def running(self) -> bool:
+        return self.window.running()
+
+    def close(self) -> None:
+        self.window.close()

@@ -205,3 +205,38 @@ def finish(play: subprocess.Popen[str], out: Path, timeout_s: float) -> str:
     return stdout
 
 
+
+
+def press_keys_and_watch(
+    display: str,
+    play: subprocess.Popen[str],
+    log: Path,
+    out: Path,
+    keys: list[str],
+    run_s: float,
+    settle_s: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """Type ``keys`` into the viewer ``play`` opened once its overlay shows, and wait until the
+    overlay's command line no longer reads "stop"; then, ``settle_s`` later, take the picture
+    and wait for ``play`` to write ``out`` and exit. Returns the pictures before the keys and
+    after, and ``play``'s stdout; ``play`` is killed if it outlives that."""
+    try:
+        window = wait_for_window(display, play, log)
+        before = overlay_shown(display, window, 20.0)
+        assert before is not None, "the overlay never showed its five lines"
+        stop_white = white_pixels(overlay_text_lines(before)[0])
+        # no window manager here to give the window the focus; then type as a keyboard does
+        # (XTEST, to the focused window), not by events sent to the window
+        xrun(display, "xdotool", "windowfocus", "--sync", window)
+        xrun(display, "xdotool", "key", "--delay", "100", *keys)
+        assert command_line_changed(display, window, stop_white, 10.0), (
+            "the overlay's command line still reads 'stop' 10 s after the keys"
+        )
+        time.sleep(settle_s)
+        after = screenshot(display, window)
+        stdout = finish(play, out, 60 + 4 * run_s)
+    finally:
+        if play.poll() is None:
+            play.kill()
+            play.wait()
+    return before, after, stdout

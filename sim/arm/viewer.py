@@ -28,7 +28,7 @@ from robopfnn.errors import ConfigError
 from sim import robot as robotlib
 from sim.arm.task import ArmStage
 from sim.scene import Scene, SpecFactory, build_spec, default_spec_factory
-from sim.viewer import LiveWindow
+from sim.viewer import LiveWindow, WindowSession
 
 HANDLE_RADIUS_M = 0.02
 """Radius of the goal's draggable sphere [m] (a little larger than the goal site's 15 mm)."""
@@ -54,7 +54,7 @@ def draggable_goal_model(scene: Scene, factory: SpecFactory | None = None) -> mu
     return spec.compile()
 
 
-class GoalViewer(GoalSource):
+class GoalViewer(GoalSource, WindowSession):
     """The viewer side of a live run under a moving goal.
 
     Args:
@@ -119,18 +119,3 @@ class GoalViewer(GoalSource):
         values = (f"{goal[0]:+.3f} {goal[1]:+.3f} {goal[2]:+.3f} m\n{err * 100:.1f} cm\n"
                   f"{self.note or how}")  # fmt: skip
         return "goal\ndistance\nmove", values
-
-    @property
-    def handle(self) -> Any:
-        """The viewer's handle (None until the first frame)."""
-        return self.window.handle
-
-    @property
-    def late_steps(self) -> int:
-        return self.window.late_steps
-
-    def running(self) -> bool:
-        return self.window.running()
-
-    def close(self) -> None:
-        self.window.close()

@@ -24,13 +24,13 @@ from robopfnn.command.sources import KeyboardSource
 from robopfnn.motion.character import Character
 from sim.character.skeleton import CAMERA, LOOK_HEIGHT_M, SkeletonScene
 from sim.play import SPEED_TAU_S, overlay_lines
-from sim.viewer import OVERLAY_PERIOD_S, LiveWindow
+from sim.viewer import OVERLAY_PERIOD_S, LiveWindow, WindowSession
 
 CHARACTER_KEYS = "arrows/WASD speed, Q/E side, 1-9 ,/. style, 0 default, space stop, R reset"
 """The overlay's line of keys until the first press."""
 
 
-class CharacterViewer:
+class CharacterViewer(WindowSession):
     """The viewer side of a live character run (pass :meth:`frame` as ``on_frame`` and
     :meth:`running` as ``keep_going``).
 
@@ -53,21 +53,12 @@ class CharacterViewer:
     ) -> None:
         self.scene = scene
         self.keyboard = keyboard
-        self._keys: queue.SimpleQueue[int] = queue.SimpleQueue()
-        self.window = LiveWindow(realtime, launch, overlay_period_s, self._keys.put)
+        self.keys: queue.SimpleQueue[int] = queue.SimpleQueue()
+        self.window = LiveWindow(realtime, launch, overlay_period_s, self.keys.put)
         self.speed = np.zeros(3)
         """The root's velocity (forward, left [m/s], turn [rad/s]), low-passed over
         :data:`sim.play.SPEED_TAU_S`."""
         self.frames = 0
-
-    @property
-    def handle(self) -> Any:
-        """The viewer's handle (None until the first frame)."""
-        return self.window.handle
-
-    @property
-    def late_steps(self) -> int:
-        return self.window.late_steps
 
     def frame(self, character: Character) -> None:
         """Show ``character`` after a frame and take the keys pressed meanwhile."""
@@ -78,7 +69,7 @@ class CharacterViewer:
         first = self.window.handle is None
         self.window.open(self.scene.model, self.scene.data)
         handle = self.window.handle
-        self._take_keys()
+        self.hand_keys(self.keyboard)
         self._measure(character, dt)
         with handle.lock():
             if first:
@@ -89,13 +80,6 @@ class CharacterViewer:
         self.window.show((cmd, self.keyboard.message), lambda: self._overlay(character, cmd))
         self.window.sync()
         self.window.pace(float(self.scene.data.time))
-
-    def _take_keys(self) -> None:
-        while True:
-            try:
-                self.keyboard.press(self._keys.get_nowait())
-            except queue.Empty:
-                return
 
     def _measure(self, character: Character, dt: float) -> None:
         v = np.asarray(character.last_motion, dtype=float) / dt
@@ -109,8 +93,3 @@ class CharacterViewer:
         note = self.keyboard.message or CHARACTER_KEYS
         return overlay_lines(cmd, speed, character.phase, cmd.style, note)
 
-    def running(self) -> bool:
-        return self.window.running()
-
-    def close(self) -> None:
-        self.window.close()

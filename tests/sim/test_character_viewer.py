@@ -27,15 +27,9 @@ from sim.character.skeleton import BONE_RGBA
 from tests.core.character_models import constant_output, synthetic_model
 from tests.xscreen import (
     PLAY,
-    command_line_changed,
-    finish,
-    overlay_shown,
     overlay_text_lines,
-    screenshot,
+    press_keys_and_watch,
     virtual_display,
-    wait_for_window,
-    white_pixels,
-    xrun,
 )
 
 SECONDS = 8.0
@@ -68,22 +62,7 @@ def test_keys_in_the_viewer_steer_the_character_and_show_on_its_overlay(
     with log.open("w") as err:
         play = subprocess.Popen([sys.executable, "-c", PLAY, *args], env=env, cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=err, text=True)  # fmt: skip
-    try:
-        window = wait_for_window(display, play, log)
-        before = overlay_shown(display, window, 20.0)
-        assert before is not None, "the overlay never showed its five lines"
-        stop_white = white_pixels(overlay_text_lines(before)[0])
-        xrun(display, "xdotool", "windowfocus", "--sync", window)
-        xrun(display, "xdotool", "key", "--delay", "100", *["Up"] * PRESSES)
-        assert command_line_changed(display, window, stop_white, 10.0), (
-            "the overlay's command line still reads 'stop' 10 s after the keys"
-        )
-        after = screenshot(display, window)
-        stdout = finish(play, out, 60 + 4 * SECONDS)
-    finally:
-        if play.poll() is None:
-            play.kill()
-            play.wait()
+    _, after, stdout = press_keys_and_watch(display, play, log, out, ["Up"] * PRESSES, SECONDS)
     iio.imwrite(tmp_path / "character_viewer.png", after)
     assert play.returncode == 0 or play.returncode < 0, log.read_text()[-2000:]
     assert stdout.startswith("play --character human"), (stdout, log.read_text()[-2000:])

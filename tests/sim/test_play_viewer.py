@@ -18,7 +18,6 @@ import os
 import struct
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -34,16 +33,11 @@ from tests.xscreen import (
     TRUECOLOR,
     XWD_FIELDS,
     ZPIXMAP,
-    command_line_changed,
-    finish,
-    overlay_shown,
     overlay_text_lines,
+    press_keys_and_watch,
     read_xwd,
-    screenshot,
     virtual_display,
-    wait_for_window,
     white_pixels,
-    xrun,
 )
 
 SECONDS = 8.0
@@ -113,25 +107,9 @@ def test_keys_in_the_viewer_walk_the_robot_and_show_on_its_overlay(
 ) -> None:
     out, log = tmp_path / "play.json", tmp_path / "play.stderr"
     play = _start_play(display, out, log)
-    try:
-        window = wait_for_window(display, play, log)
-        before = overlay_shown(display, window, 20.0)
-        assert before is not None, "the overlay never showed its five lines"
-        stop_white = white_pixels(overlay_text_lines(before)[0])
-        # no window manager here to give the window the focus; then type as a keyboard does
-        # (XTEST, to the focused window), not by events sent to the window
-        xrun(display, "xdotool", "windowfocus", "--sync", window)
-        xrun(display, "xdotool", "key", "--delay", "100", *["Up"] * PRESSES)
-        assert command_line_changed(display, window, stop_white, 10.0), (
-            "the overlay's command line still reads 'stop' 10 s after the keys"
-        )
-        time.sleep(2.0)  # the robot walks off
-        after = screenshot(display, window)
-        stdout = finish(play, out, 60 + 4 * SECONDS)
-    finally:
-        if play.poll() is None:
-            play.kill()
-            play.wait()
+    before, after, stdout = press_keys_and_watch(display, play, log, out, ["Up"] * PRESSES,
+                                                 SECONDS, settle_s=2.0)  # the robot walks off
+    stop_white = white_pixels(overlay_text_lines(before)[0])
     iio.imwrite(tmp_path / "viewer_after_keys.png", after)
     # the viewer may crash or hang as it closes (seen: SIGSEGV in GLFW's teardown, after the
     # JSON and the summary line are written; killed above); a Python error exits 1 or 2 and
