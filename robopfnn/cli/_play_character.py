@@ -29,8 +29,11 @@ def add_character_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--character",
         choices=sorted(CHARACTERS),
-        help="steer a kinematic character: a PFNN trained on mocap (--model), headless, drawn "
-        "as a skeleton; --json keeps its foot sliding, bone-length and command errors",
+        help="steer a kinematic character, a PFNN trained on mocap (--model; default: the "
+        "character's shipped model), drawn as a skeleton: in the viewer by keys (arrows/WASD, "
+        "Q/E, 1-9 and ,/. styles, 0 default, space stop, R reset) or --headless from a "
+        "timeline; --robot R follows it (headless, retargeted by the replay's IK); --json "
+        "keeps its foot sliding, bone-length and command errors",
     )
 
 

@@ -50,9 +50,31 @@ class DatasetOptions:
     labels: str | None = param(None, "comma-separated label kinds (default: all shared)")
     robot: str | None = param(None, "name stored in the dataset (default mocap-<kind>)")
     samples: int = param(12, "trajectory samples", ge=2, le=120)
+    unset_labels: str | None = param(
+        None, "KIND:SHARE[,...]: that share of rows without a name of that label kind (a "
+        "character then also moves with none asked for, e.g. style:0.3)"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self, "dataset")
+        unset_shares(self.unset_labels)
+
+
+def unset_shares(text: str | None) -> tuple[tuple[str, float], ...]:
+    """``"style:0.3,gait:0.1"`` as ``(("style", 0.3), ("gait", 0.1))``; ConfigError if bad."""
+    out = []
+    for part in (text or "").split(","):
+        if not part.strip():
+            continue
+        kind, _, share = part.partition(":")
+        try:
+            value = float(share)
+        except ValueError:
+            raise ConfigError(f"--unset-labels {part!r}: expected KIND:SHARE") from None
+        if not kind.strip() or not 0 <= value < 1:
+            raise ConfigError(f"--unset-labels {part!r}: expected KIND:SHARE, SHARE in [0, 1)")
+        out.append((kind.strip(), value))
+    return tuple(out)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -196,6 +218,7 @@ def _dataset(args: argparse.Namespace) -> int:
         fps=opts.fps,
         mirror=opts.mirror,
         robot=opts.robot,
+        unset_labels=unset_shares(opts.unset_labels),
     )
     ds = build_dataset(clips, cfg)
     path = ds.save(args.output)

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robopfnn.command.command import Command
+from robopfnn.command.command import STOP, Command
 from robopfnn.command.trajectory import BlendConfig, CommandTrajectory, blend_shares
 from robopfnn.errors import ConfigError
 from robopfnn.geometry import TWO_PI
@@ -51,8 +51,9 @@ class CharacterConfig:
         blend: The command blend (smoothing shares, biases of the future samples).
         joint_smooth: Share of the predicted pose in the pose fed back (1: the prediction).
         label_smooth: Share of the way the labels move to the command's per frame.
-        correct: Start the future samples from the network's predicted future (the demo);
-            False: from the desired trajectory alone.
+        correct: Share of the network's predicted future in the steps between the future
+            samples the network gets (1: the demo, each step blended from the predicted one
+            into the desired one by ``blend_shares``; 0: the desired trajectory alone).
         foot_lock: The shown pose's foot IK (None: feet shown as predicted).
     """
 
@@ -60,12 +61,14 @@ class CharacterConfig:
     blend: BlendConfig = field(default_factory=BlendConfig)
     joint_smooth: float = 0.5
     label_smooth: float = 0.1
-    correct: bool = True
+    correct: float = 1.0
     foot_lock: FootLockConfig | None = field(default_factory=FootLockConfig)
 
     def __post_init__(self) -> None:
         if not (0 < self.joint_smooth <= 1 and 0 < self.label_smooth <= 1):
             raise ConfigError("joint_smooth and label_smooth must lie in (0, 1]")
+        if not 0 <= self.correct <= 1:
+            raise ConfigError("correct must lie in [0, 1]")
 
 
 def _rot(yaw: float) -> np.ndarray:
@@ -102,6 +105,7 @@ class Character:
         self._x = np.asarray(model.Xmean, dtype=np.float64).copy()
         j = len(s.joint_names)
         self._mean_pose = self._x[self._in["joint_pos"]].reshape(j, 3).copy()
+        self._rest_pose = self._mean_pose if s.rest_pose_m is None else s.rest_pose_m.copy()
         self._mean_vel = self._x[self._in["joint_vel"]].reshape(j, 3).copy()
         self._outside = np.setdiff1d(np.arange(j), s.body_joints)
         self.trajectory = CommandTrajectory(s.n_future, s.sample_dt, 1.0 / s.fps, self.cfg.blend)
@@ -114,27 +118,32 @@ class Character:
         self.reset()
 
     def reset(self, xy: tuple[float, float] = (0.0, 0.0), yaw: float = 0.0) -> None:
-        """Stand at ``xy`` [m] facing ``yaw`` [rad] in the mocap's mean pose, phase 0."""
+        """Stand at ``xy`` [m] facing ``yaw`` [rad] in the mocap's standing pose (its mean
+        where the model has none), phase 0, labelled as a stop."""
         s, n = self.spec, self._hist_len
         self.root_xy, self.yaw, self.phase = np.asarray(xy, dtype=float), float(yaw), 0.0
-        self.pose, self.vel = self._mean_pose.copy(), np.zeros_like(self._mean_pose)
+        self.pose, self.vel = self._rest_pose.copy(), np.zeros_like(self._mean_pose)
         self.contacts = np.zeros(len(s.contact_joints))
         self.future_pos = np.zeros((s.n_future, 2))
         self.future_dir = np.tile([1.0, 0.0], (s.n_future, 1))
         self.last_motion, self.last_phase_delta = np.zeros(3), 0.0
         self._hist_xy = np.tile(self.root_xy, (n, 1))
         self._hist_yaw = np.full(n, self.yaw)
-        self.labels = {k: self._one_hot(k, s.label_default[k]) for k in s.vocab}
-        self._hist_labels = {k: np.tile(v, (n, 1)) for k, v in self.labels.items()}
         self.trajectory.reset()
+        self.labels = {k: self._label_vector(k, STOP) for k in s.vocab}
+        self._hist_labels = {k: np.tile(v, (n, 1)) for k, v in self.labels.items()}
         if self._lock is not None:
             self._lock.reset()
         self._shown = self.network_joints()
 
-    def _one_hot(self, kind: str, name: str) -> np.ndarray:
+    def _one_hot(self, kind: str, name: str | None) -> np.ndarray:
         out = np.zeros(len(self.spec.vocab[kind]))
-        out[self.spec.vocab[kind].index(name)] = 1.0
+        if name is not None:
+            out[self.spec.vocab[kind].index(name)] = 1.0
         return out
+
+    def _label_vector(self, kind: str, cmd: Command) -> np.ndarray:
+        return self._one_hot(kind, self._label_name(kind, cmd))
 
     # one frame ---------------------------------------------------------------------------
 
@@ -142,17 +151,17 @@ class Character:
         """Advance one frame (``1 / fps`` s) under ``cmd``."""
         self.trajectory.set_command(cmd)
         for kind in self.labels:
-            want = self._one_hot(kind, self._label_name(kind, cmd))
+            want = self._label_vector(kind, cmd)
             self.labels[kind] += self.cfg.label_smooth * (want - self.labels[kind])
         fut_pos, fut_dir = self.blended_future()
         y = self.runtime(self._input(fut_pos, fut_dir), self.phase).astype(np.float64)
         self._advance(y)
 
-    def _label_name(self, kind: str, cmd: Command) -> str:
+    def _label_name(self, kind: str, cmd: Command) -> str | None:
         """The command's style where this kind has it; else the gait of the target speed
         (for ``gait``, by the labeller's thresholds; for another gait kind, the moving name
         whose mocap speed is nearest, the default when slower than the first threshold); else
-        the kind's default."""
+        none where the network learnt the kind unset (all zeros), else the kind's default."""
         names = self.spec.vocab[kind]
         if cmd.style in names:
             return str(cmd.style)
@@ -167,15 +176,19 @@ class Character:
             moving = {n: v for n, v in per.items() if v >= speeds[0] and n in names}
             if moving:
                 return min(moving, key=lambda n: abs(moving[n] - speed))
+        if kind in self.spec.label_unset:
+            return None
         return self.spec.label_default[kind]
 
     def blended_future(self) -> tuple[np.ndarray, np.ndarray]:
         """The future samples the network gets: points ``(n, 2)`` [m] and unit facings
         ``(n, 2)`` in the root frame (see the module docstring, step 2)."""
         want_pos, want_dir = self.trajectory.future()
-        if not self.cfg.correct:
+        c = self.cfg.correct
+        if c == 0:
             return want_pos, want_dir
-        sp, sd = self._share_pos[:, None], self._share_dir[:, None]
+        sp = 1.0 - c * (1.0 - self._share_pos[:, None])
+        sd = 1.0 - c * (1.0 - self._share_dir[:, None])
         step_pred = np.diff(self.future_pos, axis=0, prepend=np.zeros((1, 2)))
         step_want = np.diff(want_pos, axis=0, prepend=np.zeros((1, 2)))
         pos = np.cumsum((1.0 - sp) * step_pred + sp * step_want, axis=0)

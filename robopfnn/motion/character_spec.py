@@ -43,6 +43,10 @@ class CharacterSpec:
         vocab: Vocabulary of each one-hot label kind, in the input's order.
         label_default: The name each kind takes when nothing picks one.
         gaits: Gait names from slow to fast and the speeds between them [m/s].
+        rest_pose_m: Root-frame pose a character starts in ``(J, 3)`` [m] (None: older
+            models; the mean of the inputs then).
+        label_unset: Label kinds the network also learnt with no name given, and the share
+            of rows it did (:class:`robopfnn.motion.features.FeatureConfig`).
         label_speeds: Per gait kind other than ``gait`` (a quadruped's ``footfall``), the
             median speed of each name in the mocap [m/s] (empty for older models).
         bone_lengths_m: The mocap's bone length of each joint to its parent ``(J,)`` [m].
@@ -62,6 +66,8 @@ class CharacterSpec:
     label_default: dict[str, str]
     gaits: tuple[tuple[str, ...], tuple[float, ...]]
     label_speeds: dict[str, dict[str, float]]
+    rest_pose_m: np.ndarray | None
+    label_unset: dict[str, float]
     bone_lengths_m: np.ndarray
     joint_lo_m: np.ndarray
     joint_hi_m: np.ndarray
@@ -98,6 +104,16 @@ def _label_speeds(
     stored = _character_meta(model).get("label_speeds_mps", {})
     return {k: {n: float(v) for n, v in per.items()} for k, per in stored.items()
             if k != "gait" and k in vocab}  # fmt: skip
+
+
+def _label_unset(model: PFNNModel, vocab: dict[str, tuple[str, ...]]) -> dict[str, float]:
+    stored = _character_meta(model).get("label_unset", {})
+    return {k: float(v) for k, v in stored.items() if k in vocab and float(v) > 0}
+
+
+def _rest_pose(model: PFNNModel, n_joints: int) -> np.ndarray | None:
+    rest = _character_meta(model).get("rest_pose_m")
+    return None if rest is None else np.asarray(rest, dtype=float).reshape(n_joints, 3)
 
 
 def _need(model: PFNNModel, what: str) -> Any:
@@ -178,6 +194,8 @@ def character_spec(model: PFNNModel, character: str | None = None) -> CharacterS
         label_default={k: str(v) for k, v in _need(model, "label_default").items()},
         gaits=(gait_names, tuple(float(v) for v in _need(model, "gait_thresholds_mps"))),
         label_speeds=_label_speeds(model, vocab),
+        rest_pose_m=_rest_pose(model, n_joints),
+        label_unset=_label_unset(model, vocab),
         bone_lengths_m=np.asarray(_need(model, "bone_lengths_m"), dtype=float),
         joint_lo_m=np.asarray(_need(model, "joint_pos_lo_m"), dtype=float).reshape(n_joints, 3),
         joint_hi_m=np.asarray(_need(model, "joint_pos_hi_m"), dtype=float).reshape(n_joints, 3),

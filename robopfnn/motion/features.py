@@ -60,6 +60,11 @@ class FeatureConfig:
         mirror: Also add every clip mirrored left/right (doubles the data).
         robot: Name stored as ``meta["robot"]``; default ``"mocap-<skeleton>"``.
         trajectory_weight: Training weight of the trajectory input groups.
+        unset_labels: Per label kind, the share of rows (drawn at random, seeded) whose
+            one-hots of that kind are all zero: the network also learns the motion with no
+            name of that kind given (the mocap pooled over its names), which a character
+            runs when none is asked for (``meta["character"]["label_unset"]``).
+        seed: Seed of the rows ``unset_labels`` draws.
     """
 
     n_samples: int = 12
@@ -69,8 +74,14 @@ class FeatureConfig:
     mirror: bool = False
     robot: str | None = None
     trajectory_weight: float = 1.0
+    unset_labels: tuple[tuple[str, float], ...] = ()
+    seed: int = 0
 
     def __post_init__(self) -> None:
+        for kind, share in self.unset_labels:
+            if not 0 <= share < 1:
+                raise ConfigError(f"FeatureConfig.unset_labels: share of {kind!r} must lie in "
+                                  f"[0, 1), got {share}")  # fmt: skip
         if self.n_samples < 2:
             raise ConfigError("FeatureConfig.n_samples must be >= 2")
         if not self.window_s > 0:
@@ -150,6 +161,32 @@ def clip_rows(clip: Clip, spec: _Spec) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return x, y, clip.phase[t]
 
 
+STILL_M = 0.03
+"""A row stands still where every trajectory sample lies within this of the root [m]."""
+
+
+def _still_rows(x: np.ndarray, layout: Layout) -> np.ndarray:
+    """Rows whose whole trajectory window stays within :data:`STILL_M` of the root ``(N,)``."""
+    traj = x[:, layout.slice("traj_pos")].reshape(len(x), -1, 2)
+    return np.asarray(np.all(np.linalg.norm(traj, axis=2) < STILL_M, axis=1))
+
+
+def _unset_labels(
+    x: np.ndarray, layout: Layout, spec: _Spec, cfg: FeatureConfig
+) -> dict[str, float]:
+    """Zero the one-hots of ``cfg.unset_labels`` kinds on their share of rows (in place);
+    returns the shares actually unset."""
+    rng = np.random.default_rng(cfg.seed)
+    out: dict[str, float] = {}
+    for kind, share in cfg.unset_labels:
+        if kind not in spec.kinds:
+            raise ConfigError(f"cannot unset label {kind!r}: the rows one-hot {list(spec.kinds)}")
+        rows = rng.random(len(x)) < share
+        x[np.ix_(rows, np.arange(*layout.slice(f"traj_{kind}").indices(x.shape[1])))] = 0.0
+        out[kind] = round(float(rows.mean()), 4)
+    return out
+
+
 def build_dataset(clips: Sequence[Clip], config: FeatureConfig | None = None) -> Dataset:
     """Rows of all ``clips`` (one skeleton) as a :class:`~robopfnn.dataset.Dataset`.
 
@@ -187,6 +224,7 @@ def build_dataset(clips: Sequence[Clip], config: FeatureConfig | None = None) ->
             f"{spec.offsets.max()} frames + 1)"
         )
     x_all = np.concatenate(xs)
+    unset = _unset_labels(x_all, in_layout, spec, cfg)
     joint_pos = x_all[:, in_layout.slice("joint_pos")].reshape(len(x_all), spec.n_joints, 3)
     meta = {
         "robot": cfg.robot or f"mocap-{first.skeleton}",
@@ -202,9 +240,10 @@ def build_dataset(clips: Sequence[Clip], config: FeatureConfig | None = None) ->
         "sources": [c.source for c in clips],
         "skipped_short": skipped,
         "character": {
-            **character_reference(clips, joint_pos, spec.vocab),
+            **character_reference(clips, joint_pos, spec.vocab, _still_rows(x_all, in_layout)),
             "trajectory_offsets": spec.offsets.tolist(),
             "label_vocabulary": {k: list(v) for k, v in spec.vocab.items()},
+            "label_unset": unset,
         },
     }
     return Dataset(

@@ -18,6 +18,9 @@ into the model file, so that a model runs and is judged without its clips:
   95th percentiles of a one-second average), the range a character is steered within;
 - ``label_default``: the most frequent name of each label kind; ``gait_thresholds_mps``: the
   labeller's speeds between consecutive gaits (a character picks its gait by them);
+- ``rest_pose_m`` ``(J, 3)``: the mean root-frame pose of the rows that stand still (the
+  whole trajectory window within a few centimetres of the root), where a character starts;
+  the mean of all rows where none does;
 - ``label_speeds_mps``: for the gait kinds among the labels (:data:`GAIT_KINDS`), the median
   root speed of each name's frames [m/s] (a character picks the gait nearest the commanded
   speed by them).
@@ -109,7 +112,10 @@ def body_joints(clip: Clip) -> list[int]:
 
 
 def character_reference(
-    clips: Sequence[Clip], joint_pos: np.ndarray, vocab: dict[str, tuple[str, ...]]
+    clips: Sequence[Clip],
+    joint_pos: np.ndarray,
+    vocab: dict[str, tuple[str, ...]],
+    still: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The figures of the module docstring, JSON-able.
 
@@ -117,7 +123,9 @@ def character_reference(
         clips: The clips a dataset is built from (one skeleton).
         joint_pos: The rows' root-frame joint positions ``(N, J, 3)`` [m].
         vocab: The vocabulary of each label kind one-hot in the rows.
+        still: Which rows stand still ``(N,)`` (None: none known).
     """
+    rest = joint_pos[still] if still is not None and np.any(still) else joint_pos
     first = clips[0]
     lengths = np.concatenate([bone_lengths(c.positions, c.parents) for c in clips])
     sliding = np.concatenate([clip_foot_sliding(c) for c in clips])
@@ -141,6 +149,7 @@ def character_reference(
         else None,
         "joint_pos_lo_m": joint_pos.min(axis=0).round(4).tolist(),
         "joint_pos_hi_m": joint_pos.max(axis=0).round(4).tolist(),
+        "rest_pose_m": rest.mean(axis=0).round(4).tolist(),
         "command_ranges": command_ranges(clips),
         "label_default": default,
         "gait_thresholds_mps": list(thresholds),

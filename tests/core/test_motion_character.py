@@ -72,7 +72,7 @@ def test_the_blend_moves_the_future_towards_the_command() -> None:
     assert np.all(np.diff(got[:, 0]) > 0)  # ever further ahead
     # the last step between samples is the desired one: the far future is the command's
     assert got[-1, 0] - got[-2, 0] == pytest.approx(want[-1, 0] - want[-2, 0])
-    plain = Character(synthetic_model(still), CharacterConfig(correct=False))
+    plain = Character(synthetic_model(still), CharacterConfig(correct=0.0))
     plain.trajectory.target, plain.trajectory.current = ch.trajectory.target, ch.trajectory.current
     assert plain.blended_future()[0] == pytest.approx(want)
 

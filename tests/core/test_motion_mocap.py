@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from robopfnn.errors import ConfigError
 from robopfnn.motion.bvh import read_bvh
 from robopfnn.motion.clip import Clip, mirror
 from robopfnn.motion.contacts import detect_contacts, foot_groups, onsets
@@ -252,6 +253,31 @@ def test_features_from_real_clips(walk_dataset: tuple[list[Clip], object]) -> No
     )
 
 
+def test_unset_labels_zero_a_share_of_rows_and_the_rest_pose_stands(
+    bandai: dict[str, Clip],
+) -> None:
+    names = [k for k in sorted(bandai) if k.startswith(("dataset-1_walk_", "dataset-1_bow_"))]
+    clips = [bandai[k] for k in names[:3] + names[-2:]]
+    ds = build_dataset(clips, FeatureConfig(label_kinds=("gait", "style"),
+                                            unset_labels=(("style", 0.3),), seed=1))  # fmt: skip
+    style = ds.X[:, ds.input_layout.slice("traj_style")]
+    gait = ds.X[:, ds.input_layout.slice("traj_gait")]
+    unset = style.sum(axis=1) == 0
+    assert 0.25 < unset.mean() < 0.35 and ds.meta["character"]["label_unset"]["style"] == (
+        pytest.approx(unset.mean(), abs=1e-4)
+    )
+    assert np.all(style[~unset].sum(axis=1) == 12) and np.all(gait.sum(axis=1) == 12)
+    # the standing rows' mean pose: feet on the floor beside each other, under the root
+    rest = np.array(ds.meta["character"]["rest_pose_m"])
+    feet = [clips[0].joint_names.index(n) for n in ("Foot_L", "Foot_R")]
+    assert np.all(np.abs(rest[feet, :2]) < 0.3) and np.all(rest[feet, 2] < 0.2)
+    with pytest.raises(ConfigError, match="cannot unset label 'content'"):
+        build_dataset(clips, FeatureConfig(label_kinds=("gait",),
+                                           unset_labels=(("content", 0.5),)))  # fmt: skip
+    with pytest.raises(ConfigError, match="must lie in"):
+        FeatureConfig(unset_labels=(("style", 1.0),))
+
+
 def _travel_cosine(clip: Clip) -> np.ndarray:
     v = np.gradient(clip.root_position, axis=0) * clip.fps
     s = np.linalg.norm(v, axis=1)
@@ -290,3 +316,13 @@ def test_dog_right_forepaw_lands_half_a_cycle_later(dog: dict[str, Clip]) -> Non
     assert len(at_right) > 400
     lag = np.mod(circular_mean(np.array(at_right)), 2 * np.pi)
     assert abs(lag - np.pi) < 0.4, lag
+
+
+def test_unset_labels_flag_parses_and_refuses() -> None:
+    from robopfnn.cli.motion import unset_shares
+
+    assert unset_shares("style:0.3, gait:0") == (("style", 0.3), ("gait", 0.0))
+    assert unset_shares(None) == ()
+    for bad in ("style", "style:x", ":0.2", "style:1.5"):
+        with pytest.raises(ConfigError, match="--unset-labels"):
+            unset_shares(bad)
