@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robopfnn.command.command import STOP, Command
+from robopfnn.command.command import Command
 from robopfnn.command.trajectory import BlendConfig, CommandTrajectory, blend_shares
 from robopfnn.errors import ConfigError
 from robopfnn.geometry import TWO_PI
@@ -119,7 +119,7 @@ class Character:
 
     def reset(self, xy: tuple[float, float] = (0.0, 0.0), yaw: float = 0.0) -> None:
         """Stand at ``xy`` [m] facing ``yaw`` [rad] in the mocap's standing pose (its mean
-        where the model has none), phase 0, labelled as a stop."""
+        where the model has none), phase 0, its labels the mocap's most frequent names."""
         s, n = self.spec, self._hist_len
         self.root_xy, self.yaw, self.phase = np.asarray(xy, dtype=float), float(yaw), 0.0
         self.pose, self.vel = self._rest_pose.copy(), np.zeros_like(self._mean_pose)
@@ -130,7 +130,7 @@ class Character:
         self._hist_xy = np.tile(self.root_xy, (n, 1))
         self._hist_yaw = np.full(n, self.yaw)
         self.trajectory.reset()
-        self.labels = {k: self._label_vector(k, STOP) for k in s.vocab}
+        self.labels = {k: self._one_hot(k, s.label_default[k]) for k in s.vocab}
         self._hist_labels = {k: np.tile(v, (n, 1)) for k, v in self.labels.items()}
         if self._lock is not None:
             self._lock.reset()
