@@ -16,9 +16,10 @@ The loop of the original PFNN demo (Holden, Komura & Saito 2017), once per frame
    the predicted future is kept for step 2 of the next frame, and the pose fed back is the
    predicted one blended (``joint_smooth``, the demo's 0.5) with the last pose carried on by
    the predicted velocities;
-5. the pose shown (:meth:`Character.world_joints`) holds each foot where it landed while the
-   network calls it down, by the demo's foot IK (:mod:`robopfnn.motion.foot_lock`;
-   ``foot_lock=None``: as predicted); the network is fed its own prediction.
+5. the pose shown (:meth:`Character.world_joints`) has the mocap's bone lengths and holds each
+   foot where it landed while the network calls it down, by the demo's foot IK
+   (:mod:`robopfnn.motion.foot_lock`; ``keep_bones=False``, ``foot_lock=None``: as
+   predicted); the network is fed its own prediction.
 
 World frame: metres, z up, the floor at ``z = 0``; the root's heading ``yaw`` [rad] about z.
 The root frame (the network's) is x forward, y left, z up, its origin on the floor under the
@@ -36,7 +37,7 @@ from robopfnn.command.trajectory import BlendConfig, CommandTrajectory, blend_sh
 from robopfnn.errors import ConfigError
 from robopfnn.geometry import TWO_PI
 from robopfnn.motion.character_spec import CharacterSpec, character_spec
-from robopfnn.motion.foot_lock import FootLock, FootLockConfig
+from robopfnn.motion.foot_lock import FootLock, FootLockConfig, keep_bone_lengths
 from robopfnn.motion.trajectory import normalize, to_local
 from robopfnn.pfnn.modelfile import PFNNModel
 from robopfnn.pfnn.runtime import Mode, PFNNRuntime
@@ -55,6 +56,7 @@ class CharacterConfig:
             samples the network gets (1: the demo, each step blended from the predicted one
             into the desired one by ``blend_shares``; 0: the desired trajectory alone).
         foot_lock: The shown pose's foot IK (None: feet shown as predicted).
+        keep_bones: Show every bone at the mocap's length (along the network's direction).
     """
 
     mode: Mode = "cubic"
@@ -63,6 +65,7 @@ class CharacterConfig:
     label_smooth: float = 0.1
     correct: float = 1.0
     foot_lock: FootLockConfig | None = field(default_factory=FootLockConfig)
+    keep_bones: bool = True
 
     def __post_init__(self) -> None:
         if not (0 < self.joint_smooth <= 1 and 0 < self.label_smooth <= 1):
@@ -236,8 +239,11 @@ class Character:
         self.future_pos = y[out["traj_next_pos"]].reshape(-1, 2)
         self.future_dir = normalize(y[out["traj_next_dir"]].reshape(-1, 2))
         self._push_history()
-        raw = self.network_joints()
-        self._shown = raw if self._lock is None else self._lock(raw, self.contacts)
+        shown = self.network_joints()
+        if self.cfg.keep_bones:
+            sp = self.spec
+            shown = keep_bone_lengths(shown, sp.parents, sp.bone_lengths_m, sp.bones)
+        self._shown = shown if self._lock is None else self._lock(shown, self.contacts)
 
     def _push_history(self) -> None:
         self._hist_xy = np.roll(self._hist_xy, -1, axis=0)

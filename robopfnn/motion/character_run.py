@@ -10,8 +10,9 @@
   training clips' labelled contacts, and ``foot_sliding_network_median_m_per_frame``, the same
   of the network's own joints (without the foot IK);
 - ``bone_length_error_max_m`` / ``_median_m``: ``|bone - mocap bone|`` over every body bone and
-  frame of the network's joints (it predicts joint positions, so bones can stretch; the foot
-  IK's legs keep the mocap's lengths, so the network's are the stricter measure);
+  frame of the network's joints (it predicts joint positions, so bones can stretch), and
+  ``bone_length_error_shown_max_m`` of the pose shown (the bones kept at the mocap's length,
+  :mod:`robopfnn.motion.foot_lock`: about zero by construction);
 - ``speed_error_median_mps`` / ``yaw_rate_error_median_radps``: the root velocity over one
   second centred on each frame, in the heading's frame at its middle, against the command in
   force, leaving out ``settle_s`` after each change and the half window before it;
@@ -170,6 +171,8 @@ def judge_run(
     bones = spec.bones
     net = run.network if len(run.network) else run.joints
     err = np.abs(bone_lengths(net, spec.parents)[:, bones] - spec.bone_lengths_m[bones])
+    shown_err = np.abs(bone_lengths(run.joints, spec.parents)[:, bones]
+                       - spec.bone_lengths_m[bones])  # fmt: skip
     vel, _ = measured_velocity(run)
     keep = judged_frames(run)
     speed_err = np.linalg.norm(vel[keep, :2] - run.commanded[keep, :2], axis=1)
@@ -188,6 +191,9 @@ def judge_run(
         "foot_sliding_network_median_m_per_frame": _median(raw_sliding),
         "bone_length_error_max_m": float(err.max()) if err.size and finite else None,
         "bone_length_error_median_m": _median(err) if finite else None,
+        "bone_length_error_shown_max_m": float(shown_err.max())
+        if shown_err.size and finite
+        else None,
         "speed_error_median_mps": _median(speed_err),
         "yaw_rate_error_median_radps": _median(yaw_err),
         "judged_frames": int(keep.sum()),

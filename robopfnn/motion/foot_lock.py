@@ -1,4 +1,8 @@
-"""Feet that stay where they land: the original PFNN demo's foot IK on a character's shown pose.
+"""The pose a character shows: bones at the mocap's lengths, feet that stay where they land.
+
+:func:`keep_bone_lengths` first puts every bone back to the mocap's median length along the
+direction the network gave it, from the root outwards (the network predicts joint positions,
+so its bones stretch a little from frame to frame).
 
 A network's predicted foot drifts a little while it calls the foot down. As in the demo, each
 foot whose predicted contact rises above ``on`` is locked where it is on that frame; while it
@@ -39,6 +43,26 @@ class FootLockConfig:
             raise ConfigError("FootLockConfig needs 0 < off <= on < 1")
         if self.release_s < 0:
             raise ConfigError("FootLockConfig.release_s must be >= 0")
+
+
+def keep_bone_lengths(
+    joints: np.ndarray, parents: np.ndarray, lengths: np.ndarray, bones: np.ndarray
+) -> np.ndarray:
+    """``joints`` ``(J, 3)`` with each bone of ``bones`` (child joint indices, parents listed
+    before children) at ``lengths[child]`` along its own direction; a joint below a moved one
+    moves with it."""
+    out = np.array(joints, dtype=float, copy=True)
+    keep = set(np.asarray(bones).tolist())
+    for j, p in enumerate(np.asarray(parents).tolist()):
+        if p < 0:
+            continue
+        v = joints[j] - joints[p]
+        n = float(np.linalg.norm(v))
+        if j in keep and n > 1e-9:
+            out[j] = out[p] + lengths[j] * v / n
+        else:  # no bone to keep: where the parent's correction carries it
+            out[j] = joints[j] + out[p] - joints[p]
+    return out
 
 
 def two_bone_ik(

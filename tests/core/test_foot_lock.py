@@ -52,3 +52,21 @@ def test_settings_are_checked() -> None:
         FootLockConfig(on=0.3, off=0.5)
     with pytest.raises(ConfigError, match="release_s"):
         FootLockConfig(release_s=-1.0)
+
+
+def test_bones_go_back_to_their_lengths_along_their_own_directions() -> None:
+    from robopfnn.motion.foot_lock import keep_bone_lengths
+
+    stretched = LEG.copy()
+    stretched[1:] += np.array([0.0, 0.0, -0.05])  # the thigh 5 cm long, the rest carried
+    stretched[3] += np.array([0.05, 0.0, 0.0])  # and the toe 5 cm long
+    out = keep_bone_lengths(stretched, PARENTS, LENGTHS, np.array([1, 2, 3]))
+    for j in (1, 2, 3):
+        assert np.linalg.norm(out[j] - out[PARENTS[j]]) == pytest.approx(LENGTHS[j])
+        d_in = stretched[j] - stretched[PARENTS[j]]
+        d_out = out[j] - out[PARENTS[j]]
+        assert np.cross(d_in, d_out) == pytest.approx(np.zeros(3), abs=1e-12)  # same direction
+    assert out[0] == pytest.approx(stretched[0])
+    # a joint whose bone is not kept moves with its parent
+    out = keep_bone_lengths(stretched, PARENTS, LENGTHS, np.array([1]))
+    assert out[2] - out[1] == pytest.approx(stretched[2] - stretched[1])
