@@ -4,12 +4,13 @@ The loop of the original PFNN demo (Holden, Komura & Saito 2017), once per frame
 
 1. the command moves the blend's target (:class:`robopfnn.command.trajectory.CommandTrajectory`),
    which lays out a desired future trajectory in the root frame;
-2. the future samples the network gets are its own last prediction of the future corrected
-   towards the desired one, the more the further ahead (each step between samples blends the
-   predicted step into the desired one by ``blend_shares(n, bias_pos)``, each facing by
-   ``blend_shares(n, bias_dir)``), the past samples are where the root was, and the labels
-   (gait, style) of the current and future samples move towards the command's by
-   ``label_smooth`` per frame (the demo's 0.1);
+2. the future samples the network gets are the desired trajectory, corrected by the network's
+   own last prediction of the future by the share ``correct`` (the demo corrects fully: each
+   step between samples blends the predicted step into the desired one by
+   ``blend_shares(n, bias_pos)``, each facing by ``blend_shares(n, bias_dir)``; the default
+   takes the desired trajectory alone, see :class:`CharacterConfig`), the past samples are
+   where the root was, and the labels (gait, style) of the current and future samples move
+   towards the command's by ``label_smooth`` per frame (the demo's 0.1);
 3. the network (:class:`robopfnn.pfnn.runtime.PFNNRuntime`, any mode) predicts the next pose,
    the root motion, the phase increment, the contacts and the next future trajectory;
 4. the root moves by the predicted root motion, the phase advances by the predicted increment,
@@ -54,7 +55,9 @@ class CharacterConfig:
         label_smooth: Share of the way the labels move to the command's per frame.
         correct: Share of the network's predicted future in the steps between the future
             samples the network gets (1: the demo, each step blended from the predicted one
-            into the desired one by ``blend_shares``; 0: the desired trajectory alone).
+            into the desired one by ``blend_shares``; 0: the desired trajectory alone). 0 by
+            default: on validation timelines the shipped characters follow speed commands
+            worse the more their own prediction steers (docs/characters.md).
         foot_lock: The shown pose's foot IK (None: feet shown as predicted).
         keep_bones: Show every bone at the mocap's length (along the network's direction).
     """
@@ -63,7 +66,7 @@ class CharacterConfig:
     blend: BlendConfig = field(default_factory=BlendConfig)
     joint_smooth: float = 0.5
     label_smooth: float = 0.1
-    correct: float = 1.0
+    correct: float = 0.0
     foot_lock: FootLockConfig | None = field(default_factory=FootLockConfig)
     keep_bones: bool = True
 
