@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from robopfnn.cli._common import layout_lines, notice
-from robopfnn.cli._paths import in_path, out_dir, out_file
+from robopfnn.cli._paths import in_file, in_path, out_dir, out_file
 from robopfnn.errors import ConfigError, RobopfnnError
-from robopfnn.params import add_flags, check_fields, param
+from robopfnn.params import add_flags, bounded, check_fields, param
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +101,42 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("-o", "--output", type=out_file(".npz"), required=True, metavar="DATA.npz")
     add_flags(d, DatasetOptions)
     d.set_defaults(func=_dataset)
+    _register_tune(sub)
+
+
+def _register_tune(sub: argparse._SubParsersAction) -> None:
+    t = sub.add_parser(
+        "tune-character",
+        help="choose a mocap character's runtime settings on validation timelines",
+        description="Run the character of MODEL over seeded random command timelines for each "
+        "share of its predicted pose fed back (joint_smooth 0.1, 0.2, 0.3, 0.5), keep the one "
+        "with the fewest diverged runs and then the lowest speed error, and write the model "
+        "with it as the character's default to OUTPUT.",
+    )
+    t.add_argument("model", type=in_file(), metavar="MODEL")
+    t.add_argument("-o", "--output", type=out_file(".npz"), required=True, metavar="OUT.npz")
+    t.add_argument("--timelines", type=bounded(int, ge=1, le=1000), default=10,
+                   help="validation timelines per candidate [10]")  # fmt: skip
+    t.add_argument("--seed", type=bounded(int, ge=0, le=2**32 - 1), default=900_000,
+                   help="first timeline seed [900000]")  # fmt: skip
+    t.set_defaults(func=_tune)
+
+
+def _tune(args: argparse.Namespace) -> int:
+    import json
+
+    from robopfnn.motion.character_tune import tune_runtime, with_runtime
+    from robopfnn.pfnn.modelfile import load_model, save_model
+
+    model = load_model(args.model)
+    seeds = range(args.seed, args.seed + args.timelines)
+    best, rows = tune_runtime(model, seeds)
+    for r in rows:
+        print(json.dumps(r))
+    note = f"tune-character: {args.timelines} random timelines from seed {args.seed}"
+    path = save_model(with_runtime(model, best, note), args.output)
+    print(f"wrote {path}: runtime {best}")
+    return 0
 
 
 def _files(root: Path, pattern: str, what: str) -> list[Path]:

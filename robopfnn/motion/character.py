@@ -30,6 +30,7 @@ root. Joints outside the body (:attr:`CharacterSpec.body_joints`) are fed their 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -77,6 +78,10 @@ class CharacterConfig:
             raise ConfigError("correct must lie in [0, 1]")
 
 
+RUNTIME_FIELDS = ("joint_smooth", "label_smooth", "correct")
+"""The :class:`CharacterConfig` fields a model may choose for itself (its ``runtime``)."""
+
+
 def _rot(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s], [s, c]])
@@ -88,7 +93,8 @@ class Character:
     Args:
         model: A model trained on mocap (:func:`~robopfnn.motion.character_spec.character_spec`
             must accept it).
-        cfg: Settings.
+        cfg: Settings (default: those chosen for the model, :attr:`CharacterSpec.runtime`,
+            over :class:`CharacterConfig`'s).
         spec: The model's spec (default: read from the model).
 
     Attributes after each :meth:`step` (and :meth:`reset`): ``root_xy`` ``(2,)`` [m], ``yaw``
@@ -104,8 +110,9 @@ class Character:
         cfg: CharacterConfig | None = None,
         spec: CharacterSpec | None = None,
     ) -> None:
-        self.cfg = cfg or CharacterConfig()
         self.spec = s = spec or character_spec(model)
+        chosen: dict[str, Any] = {k: v for k, v in s.runtime.items() if k in RUNTIME_FIELDS}
+        self.cfg = cfg or CharacterConfig(**chosen)
         self.runtime = PFNNRuntime(model, self.cfg.mode)
         self._in, self._out = model.input_layout.slices(), model.output_layout.slices()
         self._x = np.asarray(model.Xmean, dtype=np.float64).copy()

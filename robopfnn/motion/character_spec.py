@@ -47,6 +47,8 @@ class CharacterSpec:
             models; the mean of the inputs then).
         label_unset: Label kinds the network also learnt with no name given, and the share
             of rows it did (:class:`robopfnn.motion.features.FeatureConfig`).
+        runtime: The character's default runtime settings chosen for this model
+            (:mod:`robopfnn.motion.character_tune`; empty: the runtime's own defaults).
         label_speeds: Per gait kind other than ``gait`` (a quadruped's ``footfall``), the
             median speed of each name in the mocap [m/s] (empty for older models).
         bone_lengths_m: The mocap's bone length of each joint to its parent ``(J,)`` [m].
@@ -68,6 +70,7 @@ class CharacterSpec:
     label_speeds: dict[str, dict[str, float]]
     rest_pose_m: np.ndarray | None
     label_unset: dict[str, float]
+    runtime: dict[str, float]
     bone_lengths_m: np.ndarray
     joint_lo_m: np.ndarray
     joint_hi_m: np.ndarray
@@ -196,6 +199,7 @@ def character_spec(model: PFNNModel, character: str | None = None) -> CharacterS
         label_speeds=_label_speeds(model, vocab),
         rest_pose_m=_rest_pose(model, n_joints),
         label_unset=_label_unset(model, vocab),
+        runtime={k: float(v) for k, v in _character_meta(model).get("runtime", {}).items()},
         bone_lengths_m=np.asarray(_need(model, "bone_lengths_m"), dtype=float),
         joint_lo_m=np.asarray(_need(model, "joint_pos_lo_m"), dtype=float).reshape(n_joints, 3),
         joint_hi_m=np.asarray(_need(model, "joint_pos_hi_m"), dtype=float).reshape(n_joints, 3),

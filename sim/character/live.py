@@ -22,7 +22,7 @@ import numpy as np
 from robopfnn.command.command import Command
 from robopfnn.command.sources import KeyboardSource
 from robopfnn.motion.character import Character
-from sim.character.skeleton import CAMERA, LOOK_HEIGHT_M, SkeletonScene
+from sim.character.skeleton import CAMERA, SkeletonScene, camera_frame
 from sim.play import SPEED_TAU_S, overlay_lines
 from sim.viewer import OVERLAY_PERIOD_S, LiveWindow, WindowSession
 
@@ -72,10 +72,12 @@ class CharacterViewer(WindowSession):
         self.hand_keys(self.keyboard)
         self._measure(character, dt)
         with handle.lock():
+            distance, look = camera_frame(character.spec)
             if first:
+                handle.cam.distance = distance
                 for k, v in CAMERA.items():
                     setattr(handle.cam, k, v)
-            handle.cam.lookat[:] = (*character.root_xy, LOOK_HEIGHT_M)
+            handle.cam.lookat[:] = (*character.root_xy, look)
         cmd = character.trajectory.command
         self.window.show((cmd, self.keyboard.message), lambda: self._overlay(character, cmd))
         self.window.sync()

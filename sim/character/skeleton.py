@@ -29,12 +29,30 @@ BONE_RGBA = (0.75, 0.72, 0.65, 1.0)
 JOINT_RGBA = (0.35, 0.35, 0.4, 1.0)
 FOOT_UP_RGBA = np.array([0.3, 0.5, 0.9, 1.0], np.float32)
 FOOT_DOWN_RGBA = np.array([0.95, 0.2, 0.15, 1.0], np.float32)
-LOOK_HEIGHT_M = 0.8
-"""Height above the floor the video's camera looks at [m]."""
-CAMERA = {"distance": 3.2, "azimuth": 150.0, "elevation": -20.0}
-"""The camera's distance [m] and angles [deg] from the point it looks at: videos and viewer."""
+LOOK_SHARE = 0.5
+"""The camera looks at this share of the character's height above the floor."""
+DISTANCE_PER_SIZE = 1.9
+"""The camera's distance over the character's size (the larger of its height and length)."""
+CAMERA = {"azimuth": 150.0, "elevation": -20.0}
+"""The camera's angles [deg] about the point it looks at: videos and viewer."""
+
+
 ROOT_BODY = "root"
 """The mocap body on the floor under the character's root (what a camera follows)."""
+
+
+def camera_frame(spec: CharacterSpec) -> tuple[float, float]:
+    """The camera's distance [m] and the height it looks at [m] for the character's size: the
+    larger of the height and the length of its standing pose (the middle of its joints' range
+    in the root frame where the model has none)."""
+    body = spec.body_joints
+    pose = spec.rest_pose_m if spec.rest_pose_m is not None else 0.5 * (
+        spec.joint_lo_m + spec.joint_hi_m
+    )
+    pts = pose[body] if len(body) else pose
+    height = float(pts[:, 2].max())
+    size = max(height, float(np.ptp(pts[:, 0])), 0.1)
+    return DISTANCE_PER_SIZE * size, LOOK_SHARE * height
 
 
 def bone_radius(spec: CharacterSpec) -> float:
@@ -154,10 +172,10 @@ def skeleton_recorder(
     return VideoRecorder(
         fps=fps / every,
         every=every,
-        distance=CAMERA["distance"],
+        distance=camera_frame(scene.spec)[0],
         azimuth=CAMERA["azimuth"],
         elevation=CAMERA["elevation"],
-        lookat=(0.0, 0.0, 0.8),
+        lookat=(0.0, 0.0, camera_frame(scene.spec)[1]),
         overlay=lambda _data: scene.overlay_points,
         path=path,
         total=round(seconds * fps) // every + 1,
@@ -167,11 +185,12 @@ def skeleton_recorder(
 
 def frame_hook(scene: SkeletonScene, recorder: VideoRecorder) -> Callable[[Character], None]:
     """A :func:`robopfnn.motion.character_run.run_character` frame hook: pose the skeleton,
-    aim the recorder's camera at the root (``LOOK_HEIGHT_M`` above the floor), record."""
+    aim the recorder's camera at the root (:func:`camera_frame`'s height above it), record."""
+    look = camera_frame(scene.spec)[1]
 
     def hook(character: Character) -> None:
         scene.show(character)
-        recorder.cam.lookat[:] = (*character.root_xy, LOOK_HEIGHT_M)
+        recorder.cam.lookat[:] = (*character.root_xy, look)
         recorder(scene.model, scene.data)
 
     return hook

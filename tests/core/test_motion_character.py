@@ -175,3 +175,19 @@ def test_a_model_trained_on_walks_walks_where_it_is_steered(walker: Path) -> Non
     right = _median_velocity(walker, Command(0.8, 0.0, -0.6))
     assert left[0] > 0.5 and right[0] > 0.5
     assert left[2] > 0.1 and right[2] < -0.1
+
+
+def test_runtime_settings_are_chosen_and_kept_in_the_model(tmp_path: Path) -> None:
+    from robopfnn.motion.character_tune import tune_runtime, with_runtime
+    from robopfnn.pfnn.modelfile import save_model
+
+    model = synthetic_model(constant_output((0.02, 0.0, 0.0)))
+    best, rows = tune_runtime(model, range(3), seconds=3.0, choices=(0.2, 0.5))
+    assert [r["joint_smooth"] for r in rows] == [0.2, 0.5] and best["joint_smooth"] in (0.2, 0.5)
+    tuned = load_model(save_model(with_runtime(model, {"joint_smooth": 0.2}, "test"),
+                                  tmp_path / "m.npz"))  # fmt: skip
+    spec = character_spec(tuned)
+    assert spec.runtime == {"joint_smooth": 0.2}
+    assert Character(tuned).cfg.joint_smooth == 0.2  # the model's choice is the default
+    assert Character(tuned, CharacterConfig(joint_smooth=0.7)).cfg.joint_smooth == 0.7
+    assert Character(model).cfg.joint_smooth == 0.5  # none chosen: the demo's
