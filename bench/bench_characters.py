@@ -74,6 +74,7 @@ def timelines(model: Any, spec: Any, seeds: range, seconds: float) -> dict[str, 
         "speed_error_median_mps": _median([r["speed_error_median_mps"] for r in runs]),
         "yaw_rate_error_median_radps": _median([r["yaw_rate_error_median_radps"] for r in runs]),
         "diverged": sum(bool(r["diverged"]) for r in runs),
+        "floating_share_max": round(max(r["floating_share"] for r in runs), 4),
     }
 
 
@@ -106,6 +107,7 @@ def long_run(model: Any, spec: Any, seed: int, minutes: float) -> dict[str, Any]
     return {"minutes": minutes, "diverged": r["diverged"],
             "joint_beyond_range_max_m": r["joint_beyond_range_max_m"],
             "frames_out_of_range": r["frames_out_of_range"],
+            "floating_share": round(r["floating_share"], 4),
             "speed_error_median_mps": r["speed_error_median_mps"],
             "wall_s": round(time.perf_counter() - t0, 1)}  # fmt: skip
 

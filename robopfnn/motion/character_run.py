@@ -16,6 +16,9 @@
 - ``speed_error_median_mps`` / ``yaw_rate_error_median_radps``: the root velocity over one
   second centred on each frame, in the heading's frame at its middle, against the command in
   force, leaving out ``settle_s`` after each change and the half window before it;
+- ``floating_share``: the share of frames whose lowest body joint (the network's) is more than
+  ``FLOAT_M`` higher than in the standing pose (a character drifting off the floor stays
+  inside its joints' range, so ``diverged`` would not see it);
 - ``diverged``: a joint not finite, or a body joint further than ``margin_m`` outside the range
   the mocap's joints take in the root frame (``joint_beyond_range_max_m``: the furthest any
   went beyond that margin; ``frames_out_of_range``: on how many frames).
@@ -39,6 +42,8 @@ SETTLE_S = 1.0
 """Time after a command change that the command errors leave out [s]."""
 WINDOW_S = 1.0
 """Span of the velocity the command errors measure [s] (about a walk's cycle)."""
+FLOAT_M = 0.15
+"""How far above its standing height the lowest body joint counts as floating [m]."""
 DIVERGE_MARGIN_M = 0.1
 """How far a joint may leave the mocap's range (root frame) before the run counts diverged [m]."""
 
@@ -184,6 +189,9 @@ def judge_run(
     )
     beyond = np.maximum(lo - body, body - hi).max(axis=(1, 2)) if body.size else np.zeros(0)
     outside = beyond > 0
+    rest = spec.rest_pose_m if spec.rest_pose_m is not None else spec.joint_lo_m
+    lowest = net[:, spec.body_joints, 2].min(axis=1) if body.size else np.zeros(0)
+    floor_z = float(rest[spec.body_joints, 2].min()) if body.size else 0.0
     finite = bool(np.all(np.isfinite(run.joints)) and np.all(np.isfinite(net)))
     return {
         "foot_sliding_median_m_per_frame": _median(sliding),
@@ -199,6 +207,7 @@ def judge_run(
         "judged_frames": int(keep.sum()),
         "frames_out_of_range": int(outside.sum()),
         "joint_beyond_range_max_m": float(max(beyond.max(initial=0.0), 0.0)) if finite else None,
+        "floating_share": float(np.mean(lowest > floor_z + FLOAT_M)) if lowest.size else 0.0,
         "diverged": bool(not finite or outside.any()),
         "contact_fraction": np.mean(run.contacts > 0.5, axis=0).round(3).tolist(),
         "distance_m": float(np.sum(np.linalg.norm(np.diff(run.root[:, :2], axis=0), axis=1))),

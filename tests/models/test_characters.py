@@ -30,7 +30,7 @@ def test_a_minute_of_random_commands_on_its_feet(character: str) -> None:
     judged = judge_run(run, spec)
     assert not judged["diverged"] and judged["frames"] == 1800
     lowest = run.network[:, spec.body_joints, 2].min(axis=1)
-    assert np.median(lowest) < 0.1  # on the floor, not floating above it
+    assert np.median(lowest) < 0.1 and judged["floating_share"] < 0.05  # on the floor
     assert judged["speed_error_median_mps"] < 0.4
     assert judged["bone_length_error_shown_max_m"] < 1e-6  # the pose shown keeps the bones
 
