@@ -95,6 +95,7 @@ def run_clip(run: CharacterRun, spec: CharacterSpec) -> Clip:
         source="character",
         meta={
             "root_joint": spec.joint_names[root],
+            "label": "character (PFNN)",
             "bones": [[int(spec.parents[j]), int(j)] for j in spec.bones],
         },
     )

@@ -31,7 +31,7 @@ FOOT_UP_RGBA = np.array([0.3, 0.5, 0.9, 1.0], np.float32)
 FOOT_DOWN_RGBA = np.array([0.95, 0.2, 0.15, 1.0], np.float32)
 LOOK_SHARE = 0.5
 """The camera looks at this share of the character's height above the floor."""
-DISTANCE_PER_SIZE = 1.9
+DISTANCE_PER_SIZE = 2.3
 """The camera's distance over the character's size (the larger of its height and length)."""
 CAMERA = {"azimuth": 150.0, "elevation": -20.0}
 """The camera's angles [deg] about the point it looks at: videos and viewer."""

@@ -163,7 +163,8 @@ class _ReplayScene:
         start = np.array([*rc.qpos[0, :2], 0.0]) if self.floating else np.zeros(3)
         self.points = skeleton_points(clip, rc, self.shift[0] + start)
         self.bones = bones(clip)
-        self.caption = _Caption(size, physics is not None)
+        self.caption = _Caption(size, physics is not None,
+                                str(clip.meta.get("label", "mocap skeleton")))  # fmt: skip
         self._out = np.empty((size[1], size[0], 3), np.uint8)
 
     def frame(self, t: float, qp: np.ndarray) -> np.ndarray:
@@ -229,14 +230,14 @@ class _Caption:
     the frame's top strip darkened to half. The fixed lines are drawn once, as a coverage
     mask; only the lines that change are handed to Pillow, each frame."""
 
-    def __init__(self, size: tuple[int, int], physics: bool) -> None:
+    def __init__(self, size: tuple[int, int], physics: bool, source: str) -> None:
         from PIL import Image, ImageDraw, ImageFont
 
         try:
             self.font: Any = ImageFont.load_default(size=max(11, size[1] // 26))
         except TypeError:  # Pillow < 10.1: one bitmap size
             self.font = ImageFont.load_default()
-        row = "mocap skeleton  |  kinematic target" + ("  |  robot in physics" if physics else "")
+        row = f"{source}  |  kinematic target" + ("  |  robot in physics" if physics else "")
         fixed = ["left to right: " + row, "red dots: the IK's targets"]
         self.step = int(getattr(self.font, "size", 11) * 1.25)
         self.top = min(size[1], 4 + self.step * len(fixed))
