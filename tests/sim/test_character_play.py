@@ -86,7 +86,6 @@ def test_headless_play_follows_a_timeline_file(model_file: Path, tmp_path: Path)
     ("extra", "message"),
     [
         (["--model", "biped"], "model is for robot 'biped', not a mocap character"),
-        ([], "--character human needs --model MODEL"),
         (["--model", "MODEL", "--robot", "biped"], "that the human lacks"),
         (["--model", "MODEL", "--expert"], "--expert is for the robots"),
     ],
@@ -97,6 +96,16 @@ def test_refusals(
     extra = [str(model_file) if e == "MODEL" else e for e in extra]
     rc = main(["play", "--character", "human", "--headless", *extra])
     assert rc == 2 and message in capsys.readouterr().err
+
+
+def test_without_a_shipped_model_a_model_is_asked_for(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import robopfnn.models
+
+    monkeypatch.setattr(robopfnn.models, "shipped_robots", lambda: ("arm",))
+    rc = main(["play", "--character", "human", "--headless"])
+    assert rc == 2 and "--character human needs --model MODEL" in capsys.readouterr().err
 
 
 def test_a_human_model_is_not_a_dog(model_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
