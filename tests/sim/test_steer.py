@@ -117,7 +117,7 @@ def _viewer_run(press_at: int | None) -> tuple[SteerRun, ViewerSession, _FakeVie
 
     def frame(model: Any, data: Any) -> None:
         if frames[0] == press_at:
-            session._keys.put(KEY_UP)  # as the viewer's key callback does
+            session.keys.put(KEY_UP)  # as the viewer's key callback does
         frames[0] += 1
         session.frame(model, data)
 
