@@ -35,6 +35,13 @@ def add_character_flag(p: argparse.ArgumentParser) -> None:
         "timeline; --robot R follows it (headless, retargeted by the replay's IK); --json "
         "keeps its foot sliding, bone-length and command errors",
     )
+    p.add_argument(
+        "--follow-physics",
+        choices=("supported", "free"),
+        help="with --character and --robot: also play the robot's following in physics, its "
+        "base held by the replay's harness (supported) or on its own feet (free); the video "
+        "shows it beside the kinematic target",
+    )
 
 
 def play_character(args: argparse.Namespace) -> int:
@@ -128,17 +135,30 @@ def _follow(args: argparse.Namespace, run: Any, spec: Any, map_path: Path) -> di
     rc, clip, _ = follow(run, spec, args.robot, joint_speeds(args.robot), map_path,
                          progress=sys.stderr.isatty())  # fmt: skip
     metrics = kinematic_metrics(rc)
-    out = {"robot": args.robot, "map": str(map_path), "mode": "kinematic",
-           **{k: v for k, v in metrics.items() if not isinstance(v, dict)}}  # fmt: skip
+    out: dict[str, Any] = {"robot": args.robot, "map": str(map_path), "mode": "kinematic",
+                           **_flat(metrics)}  # fmt: skip
+    physics = None
+    if args.follow_physics is not None:
+        from sim.replay.playback import dynamic_replay
+
+        dynamic, physics = dynamic_replay(rc, base=args.follow_physics)
+        out["physics"] = {"base": args.follow_physics, **_flat(dynamic)}
     if args.video:
         from sim.replay.video import write_video
 
-        write_video(rc, clip, args.video)
+        write_video(rc, clip, args.video, physics=physics)
     return out
+
+
+def _flat(metrics: dict[str, Any]) -> dict[str, Any]:
+    """The figures of ``metrics`` that are not tables."""
+    return {k: v for k, v in metrics.items() if not isinstance(v, dict)}
 
 
 def _refuse(args: argparse.Namespace) -> Path:
     """The model file; refuses what a character run has no use for."""
+    if args.follow_physics is not None and args.robot is None:
+        raise ConfigError("--follow-physics plays a robot's following: add --robot")
     if args.robot is not None and not args.headless:
         raise ConfigError("a robot follows the character headless (its poses are retargeted "
                           "after the run): add --headless")  # fmt: skip

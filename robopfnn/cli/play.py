@@ -131,6 +131,8 @@ def _play(args: argparse.Namespace) -> int:
         from robopfnn.cli._play_character import play_character
 
         return play_character(args)
+    if args.follow_physics is not None:
+        raise ConfigError("--follow-physics is for a robot following a --character")
     args.robot = args.robot or "quadruped"
     task = task_for(args.robot)
     if task.takes_goal_moves:

@@ -60,3 +60,18 @@ def test_play_headless_with_a_robot_writes_the_followers_metrics(
 def test_a_robot_follows_only_headless(walker: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["play", "--character", "human", "--model", str(walker), "--robot", "biped"])
     assert rc == 2 and "add --headless" in capsys.readouterr().err
+
+
+def test_the_followers_physics_is_played_and_judged(
+    walker: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "r.json"
+    rc = main(["play", "--character", "human", "--model", str(walker), "--robot", "biped",
+               "--headless", "--seconds", "1.5", "--follow-physics", "supported",
+               "--json", str(out)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    physics = json.loads(out.read_text())["follower"]["physics"]
+    assert physics["base"] == "supported" and "upright" in physics
+    assert physics["dynamic_tracking_error_base_frame_median_m"] < 0.05
+    rc = main(["play", "--robot", "quadruped", "--headless", "--follow-physics", "free"])
+    assert rc == 2 and "for a robot following a --character" in capsys.readouterr().err
