@@ -222,12 +222,26 @@ def _label_one(path: Path, cfg: Any, opts: LabelOptions) -> Any:
     return clip if opts.fps is None else resample(clip, opts.fps)
 
 
+def _not_a_robot(name: str | None) -> None:
+    """Refuse to name a clip dataset after a robot: its model would be no controller of it."""
+    from sim.registry import task_names
+
+    if name in task_names():
+        raise ConfigError(
+            f"--robot {name}: a dataset of clips (mocap, or a robot's motion from `replay -o`) "
+            "trains a character of the clips' skeleton, not a controller of the robot (that is "
+            "`datagen`); drop --robot and run the model with `play --character human|dog "
+            "--model MODEL`"
+        )
+
+
 def _dataset(args: argparse.Namespace) -> int:
     from robopfnn.motion.clip import load_clip
     from robopfnn.motion.features import FeatureConfig, build_dataset
     from robopfnn.params import from_args
 
     opts: DatasetOptions = from_args(DatasetOptions, args)
+    _not_a_robot(opts.robot)
     files = [p for p in _files(args.input, "*.npz", "clip files") if p.name != "summary.json"]
     clips, failed = [], []
     for f in files:

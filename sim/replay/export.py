@@ -3,9 +3,9 @@
 The clip's joints are the robot's bodies, their world poses turned back into the clip
 convention (Y up, forward along +z: robot ``x, y, z`` -> clip ``z, x, y``), sampled at the
 source frame rate over the *stretched* duration, so the clip is the motion the robot plays.
-Contacts (per locked target), phase and labels come from the source frame shown at each
-time. ``meta`` carries the robot, its joint names, the joint angles ``q`` [rad] per frame, the
-map and the time stretch.
+Contacts (per locked target, named by the body the target's frame moves with), phase and
+labels come from the source frame shown at each time. ``meta`` carries the robot, its joint
+names, the joint angles ``q`` [rad] per frame, the map and the time stretch.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 from robopfnn.motion.clip import Clip
 from sim.replay.pipeline import RetargetedClip
 from sim.replay.playback import sampled_qpos
+from sim.replay.retarget import frame_body
 
 TO_CLIP = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 """Robot world (x forward, y left, z up) -> clip axes (x left, y up, z forward)."""
@@ -44,16 +45,20 @@ def to_clip(rc: RetargetedClip, source: Clip, map_source: str) -> Clip:
     fwd[:, 1] = 0.0
     fwd /= np.maximum(np.linalg.norm(fwd, axis=1, keepdims=True), 1e-12)
     feet = [k for k, tg in enumerate(rc.targets.targets) if tg.contact is not None]
+    # each foot's contact is named by the body its frame moves with, a joint of the clip
+    foot_bodies = [model.body(frame_body(model, rc.targets.targets[k].frame,
+                                         rc.targets.targets[k].frame_type)).name
+                   for k in feet]  # fmt: skip
     q = qpos[:, model.jnt_qposadr[model.actuator_trnid[:, 0]]]
     return Clip(
         fps=source.fps, joint_names=names, parents=parents, positions=pos, rotations=rot,
         root_position=root, root_forward=fwd,
         contacts=rc.targets.locked[near][:, feet],
-        contact_names=tuple(rc.targets.targets[k].frame for k in feet),
+        contact_names=tuple(foot_bodies),
         phase=source.phase[near], labels={k: v[near] for k, v in source.labels.items()},
         label_names=dict(source.label_names), skeleton=source.skeleton if feet else "arm",
         source=f"{source.source}->{rc.robot}",
-        meta={"robot": rc.robot, "joint_names": list(rc.joint_names),
+        meta={"robot": rc.robot, "joint_names": list(rc.joint_names), "root_joint": names[0],
               "q": np.round(q, 6).tolist(), "map": map_source,
               "time_stretch": rc.time_stretch, "speed": rc.speed,
               "source_meta": source.meta},

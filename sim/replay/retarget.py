@@ -218,7 +218,7 @@ class Retargeter:
                       for k in self._lockable}  # fmt: skip
         self._pose_pins = {k: pose_pin(rmap.targets[k].frame, rmap.targets[k].frame_type)
                            for k in self._lockable if rmap.targets[k].lock == "pose"}  # fmt: skip
-        self._pin_bodies = {k: _frame_body(self.model, rmap.targets[k].frame,
+        self._pin_bodies = {k: frame_body(self.model, rmap.targets[k].frame,
                                            rmap.targets[k].frame_type)
                             for k in self._lockable}  # fmt: skip
         self._costs = (self._stage_costs(0), self._stage_costs(1))
@@ -439,7 +439,8 @@ class Retargeter:
                     break
 
 
-def _frame_body(model: mujoco.MjModel, name: str, kind: str) -> int:
+def frame_body(model: mujoco.MjModel, name: str, kind: str) -> int:
+    """The body a map frame (a body, site or geom named ``name``) moves with."""
     if kind == "body":
         return int(model.body(name).id)
     return int(model.site(name).bodyid[0] if kind == "site" else model.geom(name).bodyid[0])
